@@ -1,0 +1,184 @@
+//! One CLIK step by damped least squares on a 6×6 Cholesky factor.
+
+use super::{non_negative, positive, IkError, Target};
+use crate::kinematics::{jacobian, jjt, Data};
+use crate::model::RobotModel;
+use crate::spatial::quaternion_error;
+use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClikSettings {
+    /// Position gain of K (1/s).
+    pub gain_position: f64,
+    /// Orientation gain of K (1/s), applied to the quaternion error (which is about half the
+    /// rotation vector for small errors).
+    pub gain_orientation: f64,
+    /// Damping reached at an exact singularity (lambda_max).
+    pub damping_max: f64,
+    /// Smallest singular value below which damping starts (epsilon).
+    pub singular_threshold: f64,
+    /// Gain of the joint-limit null-space motion for redundant arms (0 turns it off).
+    pub nullspace_gain: f64,
+}
+
+impl Default for ClikSettings {
+    fn default() -> Self {
+        ClikSettings {
+            gain_position: 100.0,
+            gain_orientation: 100.0,
+            damping_max: 0.05,
+            singular_threshold: 0.05,
+            nullspace_gain: 1.0,
+        }
+    }
+}
+
+impl ClikSettings {
+    pub fn validate(&self) -> Result<(), IkError> {
+        non_negative("gain_position", self.gain_position)?;
+        non_negative("gain_orientation", self.gain_orientation)?;
+        non_negative("damping_max", self.damping_max)?;
+        positive("singular_threshold", self.singular_threshold)?;
+        non_negative("nullspace_gain", self.nullspace_gain)?;
+        Ok(())
+    }
+}
+
+/// Kinematics data plus solver scratch; reuse it across steps.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    pub kin: Data,
+    /// Warm start of the inverse iteration for the smallest eigenvector of J J^T.
+    pub(crate) min_dir: Vector6<f64>,
+    pub(crate) nullspace: Vec<f64>,
+}
+
+impl Workspace {
+    pub fn new(model: &RobotModel) -> Workspace {
+        Workspace {
+            kin: Data::new(model),
+            min_dir: Vector6::repeat(1.0 / 6f64.sqrt()),
+            nullspace: vec![0.0; model.dof()],
+        }
+    }
+}
+
+/// What one step saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClikStepInfo {
+    pub position_error: Vector3<f64>,
+    /// Quaternion orientation error e_o of Eq. (6).
+    pub orientation_error: Vector3<f64>,
+    /// Estimate of the Jacobian's smallest singular value.
+    pub sigma_min: f64,
+    /// Damping lambda used (0 away from singularities).
+    pub damping: f64,
+}
+
+/// Estimate of sqrt(lambda_min(A)) by inverse iteration warm-started from the last direction;
+/// A is factored once here and the factor is reused by the caller when no damping is needed.
+#[inline]
+fn smallest_sigma(a: &Matrix6<f64>, chol: &nalgebra::Cholesky<f64, nalgebra::U6>, dir: &mut Vector6<f64>) -> f64 {
+    for _ in 0..2 {
+        let y = chol.solve(dir);
+        let n = y.norm();
+        if !(n.is_finite() && n > 0.0) {
+            return 0.0;
+        }
+        *dir = y / n;
+    }
+    (dir.dot(&(a * *dir))).max(0.0).sqrt()
+}
+
+/// Damped least-squares solve y = (J J^T + lambda^2 I)^-1 b, with lambda^2 =
+/// lambda_max^2 (1 - (sigma/eps)^2) only when sigma < eps.
+#[inline]
+pub(crate) fn dls_factor(
+    a: &Matrix6<f64>,
+    settings: &ClikSettings,
+    dir: &mut Vector6<f64>,
+) -> Option<(nalgebra::Cholesky<f64, nalgebra::U6>, f64, f64)> {
+    // A tiny regularisation keeps the factorisation defined at exact singularities.
+    let tiny = 1e-12 * (1.0 + a.trace());
+    let base = nalgebra::Cholesky::new(a + Matrix6::identity() * tiny);
+    let (sigma, base) = match base {
+        Some(c) => (smallest_sigma(a, &c, dir), Some(c)),
+        None => (0.0, None),
+    };
+    let eps = settings.singular_threshold;
+    if sigma >= eps {
+        if let Some(c) = base {
+            return Some((c, sigma, 0.0));
+        }
+    }
+    let ratio = (sigma / eps).min(1.0);
+    let lambda2 = (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio)).max(tiny);
+    let damped = a + Matrix6::identity() * lambda2;
+    // A + lambda^2 I with lambda^2 > 0 is positive definite: this fails only on non-finite input.
+    nalgebra::Cholesky::new(damped).map(|chol| (chol, sigma, lambda2.sqrt()))
+}
+
+/// One CLIK step: writes qdot_r = J^+ (v_d + K e) [+ (I - J^+ J) qdot_0] into `qdot`.
+/// `q_orientation` is the current TCP orientation's quaternion, computed here.
+#[inline]
+pub fn clik_step(
+    model: &RobotModel,
+    ws: &mut Workspace,
+    q: &[f64],
+    target: &Target,
+    settings: &ClikSettings,
+    qdot: &mut [f64],
+) -> Result<ClikStepInfo, IkError> {
+    if qdot.len() != model.dof() {
+        return Err(IkError::WrongLength {
+            what: "qdot",
+            expected: model.dof(),
+            got: qdot.len(),
+        });
+    }
+    jacobian(model, &mut ws.kin, q)?;
+    let tcp = ws.kin.base_T_tcp_rt();
+    let e_p = target.position - tcp.t;
+    let current = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(tcp.r));
+    let e_o = quaternion_error(&current, &target.orientation);
+    let lin = target.linear_velocity + e_p * settings.gain_position;
+    let ang = target.angular_velocity + e_o * settings.gain_orientation;
+    let b = Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
+
+    let a = jjt(&ws.kin);
+    let (chol, sigma, damping) =
+        dls_factor(&a, settings, &mut ws.min_dir).ok_or(IkError::NonFinite { what: "Jacobian" })?;
+    let y = chol.solve(&b);
+    let jac = &ws.kin.jac;
+    for (qd, col) in qdot.iter_mut().zip(jac) {
+        *qd = col.dot(&y);
+    }
+
+    if model.dof() > 6 && settings.nullspace_gain > 0.0 {
+        // qdot_0 = -k0 grad w, w = 1/(2n) sum ((q_i - mid_i) / range_i)^2: pushes joints to
+        // mid-range without disturbing the task (projected by I - J^+ J).
+        let n = model.dof() as f64;
+        let mut jq0 = Vector6::zeros();
+        for i in 0..q.len() {
+            let l = &model.limits[i];
+            let range = l.upper - l.lower;
+            let g = if range.is_finite() && range > 0.0 {
+                -settings.nullspace_gain * (q[i] - l.mid()) / (n * range * range)
+            } else {
+                0.0
+            };
+            ws.nullspace[i] = g;
+            jq0 += jac[i] * g;
+        }
+        let z = chol.solve(&jq0);
+        for i in 0..q.len() {
+            qdot[i] += ws.nullspace[i] - jac[i].dot(&z);
+        }
+    }
+    Ok(ClikStepInfo {
+        position_error: e_p,
+        orientation_error: e_o,
+        sigma_min: sigma,
+        damping,
+    })
+}

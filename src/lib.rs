@@ -1,0 +1,12 @@
+//! pickcell: a robot-cell controller for vision-guided bin picking.
+//!
+//! Layers, with dependencies pointing downward: [`spatial`] → [`model`] → [`kinematics`] →
+//! [`ik`] → [`cli`].
+// Frames are written into names (`base_T_tcp`), as the conventions require.
+#![allow(non_snake_case)]
+
+pub mod cli;
+pub mod ik;
+pub mod kinematics;
+pub mod model;
+pub mod spatial;
