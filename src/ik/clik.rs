@@ -19,6 +19,11 @@ pub struct ClikSettings {
     pub singular_threshold: f64,
     /// Gain of the joint-limit null-space motion for redundant arms (0 turns it off).
     pub nullspace_gain: f64,
+    /// When > 0, lambda^2 is further scaled by min(1, |K e| / this)^2: position-level IK uses
+    /// it so that damping vanishes as the error does and Newton's quadratic convergence
+    /// returns near the solution. 0 (the tracking default) keeps damping a function of the
+    /// Jacobian alone.
+    pub damping_error_scale: f64,
 }
 
 impl Default for ClikSettings {
@@ -29,6 +34,7 @@ impl Default for ClikSettings {
             damping_max: 0.05,
             singular_threshold: 0.05,
             nullspace_gain: 1.0,
+            damping_error_scale: 0.0,
         }
     }
 }
@@ -40,6 +46,7 @@ impl ClikSettings {
         non_negative("damping_max", self.damping_max)?;
         positive("singular_threshold", self.singular_threshold)?;
         non_negative("nullspace_gain", self.nullspace_gain)?;
+        non_negative("damping_error_scale", self.damping_error_scale)?;
         Ok(())
     }
 }
@@ -96,6 +103,7 @@ fn smallest_sigma(a: &Matrix6<f64>, chol: &nalgebra::Cholesky<f64, nalgebra::U6>
 pub(crate) fn dls_factor(
     a: &Matrix6<f64>,
     settings: &ClikSettings,
+    error_norm: f64,
     dir: &mut Vector6<f64>,
 ) -> Option<(nalgebra::Cholesky<f64, nalgebra::U6>, f64, f64)> {
     // A tiny regularisation keeps the factorisation defined at exact singularities.
@@ -112,7 +120,14 @@ pub(crate) fn dls_factor(
         }
     }
     let ratio = (sigma / eps).min(1.0);
-    let lambda2 = (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio)).max(tiny);
+    let error_factor = if settings.damping_error_scale > 0.0 {
+        let r = (error_norm / settings.damping_error_scale).min(1.0);
+        r * r
+    } else {
+        1.0
+    };
+    let lambda2 =
+        (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio) * error_factor).max(tiny);
     let damped = a + Matrix6::identity() * lambda2;
     // A + lambda^2 I with lambda^2 > 0 is positive definite: this fails only on non-finite input.
     nalgebra::Cholesky::new(damped).map(|chol| (chol, sigma, lambda2.sqrt()))
@@ -147,7 +162,7 @@ pub fn clik_step(
 
     let a = jjt(&ws.kin);
     let (chol, sigma, damping) =
-        dls_factor(&a, settings, &mut ws.min_dir).ok_or(IkError::NonFinite { what: "Jacobian" })?;
+        dls_factor(&a, settings, b.norm(), &mut ws.min_dir).ok_or(IkError::NonFinite { what: "Jacobian" })?;
     let y = chol.solve(&b);
     let jac = &ws.kin.jac;
     for (qd, col) in qdot.iter_mut().zip(jac) {

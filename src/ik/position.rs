@@ -32,7 +32,7 @@ impl Default for IkSettings {
             tolerance_position: 1e-9,
             tolerance_orientation: 1e-9,
             max_iterations: 150,
-            max_restarts: 40,
+            max_restarts: 100,
             max_step: 0.6,
             stall_iterations: 12,
             restart_seed: 0x5eed,
@@ -41,7 +41,10 @@ impl Default for IkSettings {
                 gain_orientation: 2.0,
                 damping_max: 0.05,
                 singular_threshold: 0.02,
-                nullspace_gain: 0.5,
+                // Off: with damping the projection is not exact and would stall convergence at
+                // the 1e-7 level; limits are handled by projection and restarts instead.
+                nullspace_gain: 0.0,
+                damping_error_scale: 1e-2,
             },
         }
     }
