@@ -1,10 +1,11 @@
 //! One CLIK step by damped least squares on a 6×6 Cholesky factor.
 
 use super::{non_negative, positive, IkError, Target};
-use crate::kinematics::{jacobian, jjt, Data};
+use super::dls::{jjt_lower, quadratic_form, trace, Ldlt6, Sym6};
+use crate::kinematics::{jacobian, Data};
 use crate::model::RobotModel;
 use crate::spatial::quaternion_error;
-use nalgebra::{Matrix6, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClikSettings {
@@ -82,41 +83,44 @@ pub struct ClikStepInfo {
     pub damping: f64,
 }
 
-/// Estimate of sqrt(lambda_min(A)) by inverse iteration warm-started from the last direction;
-/// A is factored once here and the factor is reused by the caller when no damping is needed.
+/// Estimate of sqrt(lambda_min(A)) by inverse iteration warm-started from the last direction.
+/// The Rayleigh quotient is never below lambda_min, so a poorly converged estimate errs towards
+/// less damping, and the warm start makes two iterations enough along a smooth path.
 #[inline]
-fn smallest_sigma(a: &Matrix6<f64>, chol: &nalgebra::Cholesky<f64, nalgebra::U6>, dir: &mut Vector6<f64>) -> f64 {
+fn smallest_sigma(a: &Sym6, factor: &Ldlt6, dir: &mut Vector6<f64>) -> f64 {
+    let mut x: [f64; 6] = (*dir).into();
     for _ in 0..2 {
-        let y = chol.solve(dir);
-        let n = y.norm();
+        let y = factor.solve(&x);
+        let n = y.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(n.is_finite() && n > 0.0) {
             return 0.0;
         }
-        *dir = y / n;
+        x = y.map(|v| v / n);
     }
-    (dir.dot(&(a * *dir))).max(0.0).sqrt()
+    *dir = Vector6::from(x);
+    quadratic_form(a, &x).max(0.0).sqrt()
 }
 
-/// Damped least-squares solve y = (J J^T + lambda^2 I)^-1 b, with lambda^2 =
-/// lambda_max^2 (1 - (sigma/eps)^2) only when sigma < eps.
+/// Factor of J J^T + lambda^2 I with lambda^2 = lambda_max^2 (1 - (sigma/eps)^2) only when
+/// sigma < eps; returns (factor, sigma, lambda). `None` only on non-finite input.
 #[inline]
 pub(crate) fn dls_factor(
-    a: &Matrix6<f64>,
+    a: &Sym6,
     settings: &ClikSettings,
     error_norm: f64,
     dir: &mut Vector6<f64>,
-) -> Option<(nalgebra::Cholesky<f64, nalgebra::U6>, f64, f64)> {
+) -> Option<(Ldlt6, f64, f64)> {
     // A tiny regularisation keeps the factorisation defined at exact singularities.
-    let tiny = 1e-12 * (1.0 + a.trace());
-    let base = nalgebra::Cholesky::new(a + Matrix6::identity() * tiny);
-    let (sigma, base) = match base {
-        Some(c) => (smallest_sigma(a, &c, dir), Some(c)),
-        None => (0.0, None),
+    let tiny = 1e-12 * (1.0 + trace(a));
+    let base = Ldlt6::factor(a, tiny);
+    let sigma = match &base {
+        Some(f) => smallest_sigma(a, f, dir),
+        None => 0.0,
     };
     let eps = settings.singular_threshold;
     if sigma >= eps {
-        if let Some(c) = base {
-            return Some((c, sigma, 0.0));
+        if let Some(f) = base {
+            return Some((f, sigma, 0.0));
         }
     }
     let ratio = (sigma / eps).min(1.0);
@@ -128,9 +132,8 @@ pub(crate) fn dls_factor(
     };
     let lambda2 =
         (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio) * error_factor).max(tiny);
-    let damped = a + Matrix6::identity() * lambda2;
     // A + lambda^2 I with lambda^2 > 0 is positive definite: this fails only on non-finite input.
-    nalgebra::Cholesky::new(damped).map(|chol| (chol, sigma, lambda2.sqrt()))
+    Ldlt6::factor(a, lambda2).map(|f| (f, sigma, lambda2.sqrt()))
 }
 
 /// One CLIK step: writes qdot_r = J^+ (v_d + K e) [+ (I - J^+ J) qdot_0] into `qdot`.
@@ -158,13 +161,14 @@ pub fn clik_step(
     let e_o = quaternion_error(&current, &target.orientation);
     let lin = target.linear_velocity + e_p * settings.gain_position;
     let ang = target.angular_velocity + e_o * settings.gain_orientation;
-    let b = Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z);
+    let b = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
+    let b_norm = b.iter().map(|v| v * v).sum::<f64>().sqrt();
 
-    let a = jjt(&ws.kin);
-    let (chol, sigma, damping) =
-        dls_factor(&a, settings, b.norm(), &mut ws.min_dir).ok_or(IkError::NonFinite { what: "Jacobian" })?;
-    let y = chol.solve(&b);
     let jac = &ws.kin.jac;
+    let a = jjt_lower(jac);
+    let (factor, sigma, damping) =
+        dls_factor(&a, settings, b_norm, &mut ws.min_dir).ok_or(IkError::NonFinite { what: "Jacobian" })?;
+    let y = Vector6::from(factor.solve(&b));
     for (qd, col) in qdot.iter_mut().zip(jac) {
         *qd = col.dot(&y);
     }
@@ -185,7 +189,7 @@ pub fn clik_step(
             ws.nullspace[i] = g;
             jq0 += jac[i] * g;
         }
-        let z = chol.solve(&jq0);
+        let z = Vector6::from(factor.solve(&jq0.into()));
         for i in 0..q.len() {
             qdot[i] += ws.nullspace[i] - jac[i].dot(&z);
         }

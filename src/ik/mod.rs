@@ -8,6 +8,7 @@
 //! - [`solve_ik`]: iterates to a target pose, with deterministic restarts.
 
 mod clik;
+mod dls;
 mod position;
 mod qp;
 

@@ -5,7 +5,7 @@
 
 use crate::model::{JointKind, RobotModel, Rt};
 use crate::spatial::Pose;
-use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
+use nalgebra::{DMatrix, Vector3, Vector6};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum KinematicsError {
@@ -70,10 +70,11 @@ pub fn forward_kinematics<'a>(model: &RobotModel, data: &'a mut Data, q: &[f64])
     check_dof(model, q)?;
     let mut cur = Rt::IDENTITY;
     for i in 0..q.len() {
-        let mut f = cur.compose(&model.origins[i]);
+        let mut f = model.origins[i].apply_to(&cur);
         match model.kinds[i] {
             JointKind::Revolute | JointKind::Continuous => {
-                let (s, c) = q[i].sin_cos();
+                // libm's sincos shares one range reduction: about half the cost of std's sin_cos here.
+                let (s, c) = libm::sincos(q[i]);
                 let c0 = f.r.column(0).into_owned();
                 let c1 = f.r.column(1).into_owned();
                 f.r.set_column(0, &(c0 * c + c1 * s));
@@ -135,14 +136,29 @@ pub fn base_T_flange(model: &RobotModel, data: &mut Data, q: &[f64]) -> Result<P
     Ok(last.compose(&model.last_T_tip).to_pose())
 }
 
-/// J J^T from the Jacobian columns of the last `jacobian` call.
-#[inline]
-pub fn jjt(data: &Data) -> Matrix6<f64> {
-    let mut a = Matrix6::zeros();
-    for c in &data.jac {
-        a += c * c.transpose();
+/// Geometric Jacobian (6×n) at the origin of chain link `link` (index into `model.links`),
+/// after `forward_kinematics`: joints after the link contribute zero columns.
+pub fn link_jacobian_at(model: &RobotModel, data: &Data, link: usize) -> DMatrix<f64> {
+    let n = model.dof();
+    let mut j = DMatrix::zeros(6, n);
+    let Some(last) = model.links[link].after_joint else {
+        return j;
+    };
+    let pe = data.frames[last].compose(&model.links[link].offset).t;
+    for i in 0..=last {
+        let f = &data.frames[i];
+        let z: Vector3<f64> = f.r.column(2).into_owned();
+        let (v, w) = if model.kinds[i].is_rotational() {
+            (z.cross(&(pe - f.t)), z)
+        } else {
+            (z, Vector3::zeros())
+        };
+        for r in 0..3 {
+            j[(r, i)] = v[r];
+            j[(r + 3, i)] = w[r];
+        }
     }
-    a
+    j
 }
 
 /// Yoshikawa's manipulability sqrt(det(J J^T)) (or sqrt(det(J^T J)) for chains under 6 DoF),

@@ -1,7 +1,7 @@
 //! URDF validation and compilation of the base → tip chain.
 
 use super::shapes::shapes_of_link;
-use super::{ChainLink, JointKind, JointLimits, ModelError, RobotModel, Rt};
+use super::{ChainLink, JointKind, JointOrigin, JointLimits, ModelError, RobotModel, Rt};
 use crate::spatial::rotation_from_rpy;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::collections::{HashMap, HashSet};
@@ -242,10 +242,20 @@ pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Res
                     return Err(ModelError::ZeroAxis { joint: name });
                 }
                 let q = align_z_to(&axis.normalize());
-                origins.push(Rt {
-                    r: origin.r * q,
-                    t: origin.t,
+                let mut aligned = origin.r * q;
+                // URDF rpy of multiples of pi/2 leave 1e-17 dust; snap it so the FK loop can
+                // use the permutation form (the snapped matrix is the exact rotation).
+                aligned.iter_mut().for_each(|v| {
+                    if v.abs() < 1e-15 {
+                        *v = 0.0;
+                    } else if (v.abs() - 1.0).abs() < 1e-15 {
+                        *v = v.signum();
+                    }
                 });
+                origins.push(JointOrigin::new(&Rt {
+                    r: aligned,
+                    t: origin.t,
+                }));
                 // The link frame is the aligned frame rotated back by Q^T.
                 pending = Rt {
                     r: q.transpose(),

@@ -165,6 +165,72 @@ impl Rt {
     }
 }
 
+/// A constant rotation as applied on the right of a running rotation, R * C. Most joint
+/// origins of real arms are signed axis permutations (rpy of multiples of pi/2), for which the
+/// product is a reordering of R's columns with sign flips and needs no multiplication.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ConstRotation {
+    /// Column j of R * C is `sign[j] * R.column(src[j])`.
+    SignedPermutation { src: [usize; 3], sign: [f64; 3] },
+    General(Matrix3<f64>),
+}
+
+impl ConstRotation {
+    /// Classifies `c` exactly: a signed permutation only when every entry is exactly 0 or ±1.
+    pub fn new(c: &Matrix3<f64>) -> ConstRotation {
+        let mut src = [0usize; 3];
+        let mut sign = [0.0; 3];
+        for j in 0..3 {
+            let col = c.column(j);
+            let nonzero: Vec<usize> = (0..3).filter(|&i| col[i] != 0.0).collect();
+            if nonzero.len() != 1 || col[nonzero[0]].abs() != 1.0 {
+                return ConstRotation::General(*c);
+            }
+            src[j] = nonzero[0];
+            sign[j] = col[nonzero[0]];
+        }
+        ConstRotation::SignedPermutation { src, sign }
+    }
+
+    #[inline(always)]
+    pub fn right_multiply(&self, r: &Matrix3<f64>) -> Matrix3<f64> {
+        match self {
+            ConstRotation::SignedPermutation { src, sign } => {
+                let c0 = r.column(src[0]) * sign[0];
+                let c1 = r.column(src[1]) * sign[1];
+                let c2 = r.column(src[2]) * sign[2];
+                Matrix3::from_columns(&[c0, c1, c2])
+            }
+            ConstRotation::General(c) => r * c,
+        }
+    }
+}
+
+/// Constant transform in front of a joint, in the form the FK loop applies it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointOrigin {
+    pub rotation: ConstRotation,
+    pub translation: Vector3<f64>,
+}
+
+impl JointOrigin {
+    pub fn new(rt: &Rt) -> JointOrigin {
+        JointOrigin {
+            rotation: ConstRotation::new(&rt.r),
+            translation: rt.t,
+        }
+    }
+
+    /// `frame * self`.
+    #[inline(always)]
+    pub fn apply_to(&self, frame: &Rt) -> Rt {
+        Rt {
+            r: self.rotation.right_multiply(&frame.r),
+            t: frame.t + frame.r * self.translation,
+        }
+    }
+}
+
 /// A link on the compiled chain and where it sits: `frame_T_link`, where `frame` is the frame of
 /// the moving joint just before it (or the base when `after_joint` is `None`).
 #[derive(Debug, Clone)]
@@ -188,7 +254,7 @@ pub struct RobotModel {
     pub limits: Vec<JointLimits>,
     /// Constant transform from the previous joint frame (after its motion; the base for joint 0)
     /// to joint i's aligned frame, before its motion.
-    pub(crate) origins: Vec<Rt>,
+    pub(crate) origins: Vec<JointOrigin>,
     /// `last joint frame _T_ tip link`.
     pub(crate) last_T_tip: Rt,
     /// `tip_T_tcp`: the tool centre point offset from the tip (flange) link.
