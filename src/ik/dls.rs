@@ -40,7 +40,7 @@ pub(crate) fn quadratic_form(a: &Sym6, x: &[f64; 6]) -> f64 {
     s
 }
 
-/// A = L D L^T with unit lower-triangular L.
+/// A = L D L^T with unit lower-triangular L (strict lower part of `l`; D on its diagonal).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Ldlt6 {
     l: Sym6,
@@ -51,24 +51,25 @@ impl Ldlt6 {
     /// Factors A + shift I; `None` when it is not positive definite (or not finite).
     #[inline]
     pub(crate) fn factor(a: &Sym6, shift: f64) -> Option<Ldlt6> {
-        let mut l = [[0.0; 6]; 6];
-        let mut d = [0.0; 6];
+        // In place on a copy: entry (i, j) of A is read just before L's (i, j) replaces it, and
+        // the diagonal holds D.
+        let mut l = *a;
         let mut d_inv = [0.0; 6];
         for j in 0..6 {
-            let mut dj = a[j][j] + shift;
+            let mut dj = l[j][j] + shift;
             for k in 0..j {
-                dj -= l[j][k] * l[j][k] * d[k];
+                dj -= l[j][k] * l[j][k] * l[k][k];
             }
             // `!(dj > 0)` also rejects NaN.
             if !(dj > 0.0) {
                 return None;
             }
-            d[j] = dj;
+            l[j][j] = dj;
             d_inv[j] = 1.0 / dj;
             for i in j + 1..6 {
-                let mut s = a[i][j];
+                let mut s = l[i][j];
                 for k in 0..j {
-                    s -= l[i][k] * l[j][k] * d[k];
+                    s -= l[i][k] * l[j][k] * l[k][k];
                 }
                 l[i][j] = s * d_inv[j];
             }
