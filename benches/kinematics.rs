@@ -15,7 +15,11 @@ use std::hint::black_box;
 use std::time::Instant;
 
 fn random_q(model: &RobotModel, rng: &mut ChaCha8Rng) -> Vec<f64> {
-    model.limits.iter().map(|l| rng.random_range(l.lower..=l.upper)).collect()
+    model
+        .limits
+        .iter()
+        .map(|l| rng.random_range(l.lower..=l.upper))
+        .collect()
 }
 
 struct KArm {
@@ -36,7 +40,12 @@ impl KArm {
 /// The baseline CLIK step with k: FK + Jacobian + damped solve + quaternion error.
 fn k_clik_step(karm: &KArm, q: &[f64], target: &na30::Isometry3<f64>, qdot: &mut [f64]) {
     karm.arm.set_joint_positions_unchecked(q);
-    let tcp = karm.arm.update_transforms().last().copied().unwrap_or_else(na30::Isometry3::identity);
+    let tcp = karm
+        .arm
+        .update_transforms()
+        .last()
+        .copied()
+        .unwrap_or_else(na30::Isometry3::identity);
     let j = k::jacobian(&karm.arm);
     let e_p = target.translation.vector - tcp.translation.vector;
     let (ce, cd) = (tcp.rotation, target.rotation);
@@ -77,12 +86,16 @@ fn ik_sweep() {
         let mut ok = 0;
         for _ in 0..n {
             let q = random_q(&model, &mut rng);
-            let target = forward_kinematics(&model, &mut data, &q).expect("dof").to_pose();
+            let target = forward_kinematics(&model, &mut data, &q)
+                .expect("dof")
+                .to_pose();
             let t0 = Instant::now();
             let r = solve_ik(&model, &mut ws, &target, &seed, &settings).expect("valid input");
             times.push(t0.elapsed().as_secs_f64() * 1e6);
             // Success is judged on an independent FK of the returned q.
-            let reached = forward_kinematics(&model, &mut data, &r.q).expect("dof").to_pose();
+            let reached = forward_kinematics(&model, &mut data, &r.q)
+                .expect("dof")
+                .to_pose();
             let ep = (reached.translation.vector - target.translation.vector).norm();
             let eo = reached.rotation.angle_to(&target.rotation);
             if r.success() && ep < 1e-6 && eo < 1e-6 && model.within_limits(&r.q) {
@@ -115,7 +128,9 @@ fn benches(c: &mut Criterion) {
             .iter()
             .map(|q| {
                 let dq: Vec<f64> = q.iter().map(|v| v + 0.01).collect();
-                forward_kinematics(&model, &mut data, &dq).expect("dof").to_pose()
+                forward_kinematics(&model, &mut data, &dq)
+                    .expect("dof")
+                    .to_pose()
             })
             .collect();
         let k_targets: Vec<na30::Isometry3<f64>> = targets
@@ -134,7 +149,11 @@ fn benches(c: &mut Criterion) {
         g.bench_function("fk", |bn| {
             bn.iter(|| {
                 i = (i + 1) % qs.len();
-                black_box(forward_kinematics(&model, &mut data, black_box(&qs[i])).map(|r| r.t.x).ok());
+                black_box(
+                    forward_kinematics(&model, &mut data, black_box(&qs[i]))
+                        .map(|r| r.t.x)
+                        .ok(),
+                );
             })
         });
         g.bench_function("k_fk", |bn| {
@@ -165,7 +184,9 @@ fn benches(c: &mut Criterion) {
             bn.iter(|| {
                 i = (i + 1) % qs.len();
                 let t = Target::pose(&targets[i]);
-                black_box(clik_step(&model, &mut ws, black_box(&qs[i]), &t, &settings, &mut qdot).ok());
+                black_box(
+                    clik_step(&model, &mut ws, black_box(&qs[i]), &t, &settings, &mut qdot).ok(),
+                );
             })
         });
         g.bench_function("k_clik_step", |bn| {
@@ -179,7 +200,11 @@ fn benches(c: &mut Criterion) {
         let seed = model.mid_configuration();
         let ik_targets: Vec<_> = qs
             .iter()
-            .map(|q| forward_kinematics(&model, &mut data, q).expect("dof").to_pose())
+            .map(|q| {
+                forward_kinematics(&model, &mut data, q)
+                    .expect("dof")
+                    .to_pose()
+            })
             .collect();
         g.bench_function("ik_solve", |bn| {
             bn.iter(|| {

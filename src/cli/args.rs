@@ -21,7 +21,10 @@ pub fn parse_floats(what: &str, text: &str) -> Result<Vec<f64>, CliError> {
     if problems.is_empty() {
         Ok(values)
     } else {
-        Err(CliError::BadInput(format!("{what}: {}", problems.join("; "))))
+        Err(CliError::BadInput(format!(
+            "{what}: {}",
+            problems.join("; ")
+        )))
     }
 }
 
@@ -51,41 +54,52 @@ pub struct LoadedRobot {
 impl RobotArgs {
     pub fn load(&self) -> Result<LoadedRobot, CliError> {
         let looks_like_path = self.robot.ends_with(".urdf") || Path::new(&self.robot).is_file();
-        let (mut model, report_link) = if let Some(b) = BuiltinRobot::find(&self.robot).filter(|_| !looks_like_path) {
-            if self.base.is_some() {
-                return Err(CliError::BadInput(format!(
-                    "--base applies to URDF files; the built-in robot '{}' has base '{}'",
-                    b.name, b.base
-                )));
-            }
-            let model = b.load()?;
-            let link = match &self.tip {
-                None => None,
-                Some(t) => Some(model.link_index(t).ok_or_else(|| {
-                    CliError::BadInput(format!(
-                        "--tip '{t}' is not on the chain of '{}' ({})",
-                        b.name,
-                        model.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ")
-                    ))
-                })?),
+        let (mut model, report_link) =
+            if let Some(b) = BuiltinRobot::find(&self.robot).filter(|_| !looks_like_path) {
+                if self.base.is_some() {
+                    return Err(CliError::BadInput(format!(
+                        "--base applies to URDF files; the built-in robot '{}' has base '{}'",
+                        b.name, b.base
+                    )));
+                }
+                let model = b.load()?;
+                let link = match &self.tip {
+                    None => None,
+                    Some(t) => Some(model.link_index(t).ok_or_else(|| {
+                        CliError::BadInput(format!(
+                            "--tip '{t}' is not on the chain of '{}' ({})",
+                            b.name,
+                            model
+                                .links
+                                .iter()
+                                .map(|l| l.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ))
+                    })?),
+                };
+                (model, link)
+            } else if looks_like_path {
+                let (Some(base), Some(tip)) = (&self.base, &self.tip) else {
+                    return Err(CliError::BadInput(
+                        "a URDF file needs --base LINK and --tip LINK to pick the chain".into(),
+                    ));
+                };
+                (
+                    RobotModel::from_urdf_file(Path::new(&self.robot), base, tip)?,
+                    None,
+                )
+            } else {
+                return Err(CliError::Model(crate::model::ModelError::UnknownRobot {
+                    name: self.robot.clone(),
+                    known: crate::model::builtin_names(),
+                }));
             };
-            (model, link)
-        } else if looks_like_path {
-            let (Some(base), Some(tip)) = (&self.base, &self.tip) else {
-                return Err(CliError::BadInput(
-                    "a URDF file needs --base LINK and --tip LINK to pick the chain".into(),
-                ));
-            };
-            (RobotModel::from_urdf_file(Path::new(&self.robot), base, tip)?, None)
-        } else {
-            return Err(CliError::Model(crate::model::ModelError::UnknownRobot {
-                name: self.robot.clone(),
-                known: crate::model::builtin_names(),
-            }));
-        };
         if let Some(tcp) = &self.tcp {
             if report_link.is_some() {
-                return Err(CliError::BadInput("--tcp and --tip cannot be combined".into()));
+                return Err(CliError::BadInput(
+                    "--tcp and --tip cannot be combined".into(),
+                ));
             }
             let v = parse_floats("--tcp", tcp)?;
             model = model.with_tcp(&pose_from_xyz_xyzw("--tcp", &v)?)?;

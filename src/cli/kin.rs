@@ -27,7 +27,11 @@ pub struct IkArgs {
     #[command(flatten)]
     pub robot: RobotArgs,
     /// Target TCP pose in the base frame, "x,y,z,qx,qy,qz,qw".
-    #[arg(long, conflicts_with = "target_file", required_unless_present = "target_file")]
+    #[arg(
+        long,
+        conflicts_with = "target_file",
+        required_unless_present = "target_file"
+    )]
     pub target: Option<String>,
     /// One target per line; prints one JSON object per line.
     #[arg(long)]
@@ -51,8 +55,10 @@ pub fn robots() -> Result<Outcome, CliError> {
                        "acceleration": l.acceleration, "jerk": l.jerk})
             })
             .collect();
-        emit(&json!({"robot": b.name, "description": b.description, "dof": m.dof(),
-                     "base": m.base, "flange": m.tip, "joints": joints}))?;
+        emit(
+            &json!({"robot": b.name, "description": b.description, "dof": m.dof(),
+                     "base": m.base, "flange": m.tip, "joints": joints}),
+        )?;
     }
     Ok(Outcome::Ok)
 }
@@ -102,14 +108,21 @@ pub fn fk(a: &FkArgs) -> Result<Outcome, CliError> {
         }
         jacobian(model, &mut data, q)?;
         let (pose, jac) = match loaded.report_link {
-            Some(i) => (base_T_link_at(model, &data, i), link_jacobian_at(model, &data, i)),
+            Some(i) => (
+                base_T_link_at(model, &data, i),
+                link_jacobian_at(model, &data, i),
+            ),
             None => (data.base_T_tcp(), data.jacobian_matrix()),
         };
-        let rows: Vec<Vec<f64>> = (0..6).map(|r| jac.row(r).iter().copied().collect()).collect();
+        let rows: Vec<Vec<f64>> = (0..6)
+            .map(|r| jac.row(r).iter().copied().collect())
+            .collect();
         let (position, quaternion) = pose_json(&pose);
-        emit(&json!({"robot": model.name, "base": model.base, "tip": tip_name, "q": q,
+        emit(
+            &json!({"robot": model.name, "base": model.base, "tip": tip_name, "q": q,
                      "within_limits": model.within_limits(q),
-                     "position": position, "quaternion_xyzw": quaternion, "jacobian": rows}))?;
+                     "position": position, "quaternion_xyzw": quaternion, "jacobian": rows}),
+        )?;
     }
     Ok(Outcome::Ok)
 }
@@ -123,7 +136,10 @@ pub fn ik(a: &IkArgs) -> Result<Outcome, CliError> {
     }
     let model = &loaded.model;
     let parse_target = |text: &str| -> Result<Pose, CliError> {
-        Ok(pose_from_xyz_xyzw("target", &parse_floats("target", text)?)?)
+        Ok(pose_from_xyz_xyzw(
+            "target",
+            &parse_floats("target", text)?,
+        )?)
     };
     let targets = match (&a.target, &a.target_file) {
         (Some(t), _) => vec![parse_target(t)?],
@@ -156,11 +172,13 @@ pub fn ik(a: &IkArgs) -> Result<Outcome, CliError> {
         let reached = forward_kinematics(model, &mut ws.kin, &r.q)?.to_pose();
         let (position, quaternion) = pose_json(&reached);
         all_ok &= r.success();
-        emit(&json!({"success": r.success(), "status": r.status, "q": r.q,
+        emit(
+            &json!({"success": r.success(), "status": r.status, "q": r.q,
                      "position_error_m": r.position_error_m,
                      "orientation_error_rad": r.orientation_error_rad,
                      "iterations": r.iterations, "restarts": r.restarts, "time_us": time_us,
-                     "reached": {"position": position, "quaternion_xyzw": quaternion}}))?;
+                     "reached": {"position": position, "quaternion_xyzw": quaternion}}),
+        )?;
         pb.inc(1);
     }
     pb.finish_and_clear();

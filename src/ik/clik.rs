@@ -1,7 +1,7 @@
 //! One CLIK step by damped least squares on a 6×6 Cholesky factor.
 
-use super::{non_negative, positive, IkError, Target};
 use super::dls::{jjt_lower, quadratic_form, trace, Ldlt6, Sym6};
+use super::{non_negative, positive, IkError, Target};
 use crate::kinematics::{jacobian, Data};
 use crate::model::RobotModel;
 use crate::spatial::quaternion_error;
@@ -69,6 +69,11 @@ impl Workspace {
             nullspace: vec![0.0; model.dof()],
         }
     }
+
+    /// Forgets the warm start carried between steps.
+    pub fn reset(&mut self) {
+        self.min_dir = Vector6::repeat(1.0 / 6f64.sqrt());
+    }
 }
 
 /// What one step saw.
@@ -131,7 +136,8 @@ pub(crate) fn dls_factor(
         1.0
     };
     let lambda2 =
-        (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio) * error_factor).max(tiny);
+        (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio) * error_factor)
+            .max(tiny);
     // A + lambda^2 I with lambda^2 > 0 is positive definite: this fails only on non-finite input.
     Ldlt6::factor(a, lambda2).map(|f| (f, sigma, lambda2.sqrt()))
 }
@@ -157,7 +163,8 @@ pub fn clik_step(
     jacobian(model, &mut ws.kin, q)?;
     let tcp = ws.kin.base_T_tcp_rt();
     let e_p = target.position - tcp.t;
-    let current = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(tcp.r));
+    let current =
+        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(tcp.r));
     let e_o = quaternion_error(&current, &target.orientation);
     let lin = target.linear_velocity + e_p * settings.gain_position;
     let ang = target.angular_velocity + e_o * settings.gain_orientation;
@@ -166,8 +173,8 @@ pub fn clik_step(
 
     let jac = &ws.kin.jac;
     let a = jjt_lower(jac);
-    let (factor, sigma, damping) =
-        dls_factor(&a, settings, b_norm, &mut ws.min_dir).ok_or(IkError::NonFinite { what: "Jacobian" })?;
+    let (factor, sigma, damping) = dls_factor(&a, settings, b_norm, &mut ws.min_dir)
+        .ok_or(IkError::NonFinite { what: "Jacobian" })?;
     let y = Vector6::from(factor.solve(&b));
     for (qd, col) in qdot.iter_mut().zip(jac) {
         *qd = col.dot(&y);

@@ -104,7 +104,11 @@ fn random_configuration(model: &RobotModel, rng: &mut ChaCha8Rng, q: &mut [f64])
         } else {
             (-std::f64::consts::PI, std::f64::consts::PI)
         };
-        *v = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+        *v = if hi > lo {
+            rng.random_range(lo..=hi)
+        } else {
+            lo
+        };
     }
 }
 
@@ -130,9 +134,13 @@ pub fn solve_ik(
         return Err(IkError::NonFinite { what: "seed" });
     }
     let target = Target::pose(base_T_target);
-    if !(target.position.iter().all(|v| v.is_finite()) && target.orientation.coords.iter().all(|v| v.is_finite())) {
+    if !(target.position.iter().all(|v| v.is_finite())
+        && target.orientation.coords.iter().all(|v| v.is_finite()))
+    {
         return Err(IkError::NonFinite { what: "target" });
     }
+    // The solve must not depend on what the workspace saw before (reproducible replays).
+    ws.reset();
     let mut rng = ChaCha8Rng::seed_from_u64(settings.restart_seed);
     let mut q = seed.to_vec();
     clamp_to_limits(model, &mut q);

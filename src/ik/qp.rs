@@ -62,9 +62,13 @@ pub enum QpStatus {
     AlmostSolved,
     /// The bounds contradict each other (for example a joint already moving faster than it can
     /// brake within one step); names the first such joint.
-    Infeasible { joint: Option<String> },
+    Infeasible {
+        joint: Option<String>,
+    },
     MaxIterations,
-    NumericalError { detail: String },
+    NumericalError {
+        detail: String,
+    },
 }
 
 #[derive(Debug, Clone)]

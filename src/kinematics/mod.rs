@@ -66,7 +66,11 @@ fn check_dof(model: &RobotModel, q: &[f64]) -> Result<(), KinematicsError> {
 
 /// Computes every joint frame and the TCP pose; returns `base_T_tcp`.
 #[inline]
-pub fn forward_kinematics<'a>(model: &RobotModel, data: &'a mut Data, q: &[f64]) -> Result<&'a Rt, KinematicsError> {
+pub fn forward_kinematics<'a>(
+    model: &RobotModel,
+    data: &'a mut Data,
+    q: &[f64],
+) -> Result<&'a Rt, KinematicsError> {
     check_dof(model, q)?;
     let mut cur = Rt::IDENTITY;
     for i in 0..q.len() {
@@ -121,7 +125,12 @@ pub fn base_T_link_at(model: &RobotModel, data: &Data, link: usize) -> Pose {
 }
 
 /// Pose of the named chain link at configuration q.
-pub fn base_T_link(model: &RobotModel, data: &mut Data, q: &[f64], link: &str) -> Result<Pose, KinematicsError> {
+pub fn base_T_link(
+    model: &RobotModel,
+    data: &mut Data,
+    q: &[f64],
+    link: &str,
+) -> Result<Pose, KinematicsError> {
     let idx = model
         .link_index(link)
         .ok_or_else(|| KinematicsError::UnknownLink(link.to_string()))?;
@@ -130,7 +139,11 @@ pub fn base_T_link(model: &RobotModel, data: &mut Data, q: &[f64], link: &str) -
 }
 
 /// Flange (tip link) pose at configuration q, without the TCP offset.
-pub fn base_T_flange(model: &RobotModel, data: &mut Data, q: &[f64]) -> Result<Pose, KinematicsError> {
+pub fn base_T_flange(
+    model: &RobotModel,
+    data: &mut Data,
+    q: &[f64],
+) -> Result<Pose, KinematicsError> {
     forward_kinematics(model, data, q)?;
     let last = data.frames[q.len() - 1];
     Ok(last.compose(&model.last_T_tip).to_pose())
@@ -191,7 +204,10 @@ mod tests {
         let mut data = Data::new(&model);
         assert_eq!(
             forward_kinematics(&model, &mut data, &[0.0; 6]).unwrap_err(),
-            KinematicsError::WrongDof { expected: 7, got: 6 }
+            KinematicsError::WrongDof {
+                expected: 7,
+                got: 6
+            }
         );
     }
 }

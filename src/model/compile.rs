@@ -1,7 +1,7 @@
 //! URDF validation and compilation of the base → tip chain.
 
 use super::shapes::shapes_of_link;
-use super::{ChainLink, JointKind, JointOrigin, JointLimits, ModelError, RobotModel, Rt};
+use super::{ChainLink, JointKind, JointLimits, JointOrigin, ModelError, RobotModel, Rt};
 use crate::spatial::rotation_from_rpy;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::collections::{HashMap, HashSet};
@@ -20,7 +20,12 @@ pub(super) fn compile_urdf_str(
     compile_robot(robot, base, tip)
 }
 
-fn finite(element: &'static str, name: &str, field: &str, values: &[f64]) -> Result<(), ModelError> {
+fn finite(
+    element: &'static str,
+    name: &str,
+    field: &str,
+    values: &[f64],
+) -> Result<(), ModelError> {
     for (i, v) in values.iter().enumerate() {
         if !v.is_finite() {
             let field = if values.len() > 1 {
@@ -72,7 +77,10 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
                 });
             }
         }
-        parents_of.entry(j.child.link.as_str()).or_default().push(j.name.clone());
+        parents_of
+            .entry(j.child.link.as_str())
+            .or_default()
+            .push(j.name.clone());
         finite("joint", &j.name, "origin xyz", &j.origin.xyz.0)?;
         finite("joint", &j.name, "origin rpy", &j.origin.rpy.0)?;
         finite("joint", &j.name, "axis", &j.axis.xyz.0)?;
@@ -80,6 +88,17 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
         finite("joint", &j.name, "limit upper", &[j.limit.upper])?;
         finite("joint", &j.name, "limit velocity", &[j.limit.velocity])?;
         finite("joint", &j.name, "limit effort", &[j.limit.effort])?;
+        let uses_range = matches!(
+            j.joint_type,
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic
+        );
+        if uses_range && j.limit.lower > j.limit.upper {
+            return Err(ModelError::LimitsInverted {
+                joint: j.name.clone(),
+                lower: j.limit.lower,
+                upper: j.limit.upper,
+            });
+        }
     }
     for (link, joints) in &parents_of {
         if joints.len() > 1 {
@@ -90,8 +109,11 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
         }
     }
     // A loop of joints would make the tree walk endless.
-    let parent_link: HashMap<&str, &str> =
-        robot.joints.iter().map(|j| (j.child.link.as_str(), j.parent.link.as_str())).collect();
+    let parent_link: HashMap<&str, &str> = robot
+        .joints
+        .iter()
+        .map(|j| (j.child.link.as_str(), j.parent.link.as_str()))
+        .collect();
     for start in parent_link.keys() {
         let mut link = *start;
         for _ in 0..=parent_link.len() {
@@ -100,7 +122,9 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
                 None => break,
             }
             if link == *start {
-                return Err(ModelError::KinematicLoop { link: start.to_string() });
+                return Err(ModelError::KinematicLoop {
+                    link: start.to_string(),
+                });
             }
         }
     }
@@ -117,17 +141,38 @@ fn validate_tree(robot: &urdf_rs::Robot) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// URDF ignores the `<limit>` range of fixed, continuous, floating and planar joints, but k
+/// asserts lower <= upper for every joint it converts; clear those ranges so that a harmless
+/// leftover cannot panic the tree build. (Inverted ranges of revolute and prismatic joints were
+/// already rejected.)
+fn without_meaningless_limits(mut robot: urdf_rs::Robot) -> urdf_rs::Robot {
+    for j in &mut robot.joints {
+        let uses_range = matches!(
+            j.joint_type,
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic
+        );
+        if !uses_range {
+            j.limit.lower = 0.0;
+            j.limit.upper = 0.0;
+        }
+    }
+    robot
+}
+
 /// A constant rotation Q with Q e_z = axis.
 fn align_z_to(axis: &Vector3<f64>) -> Matrix3<f64> {
     let z = Vector3::z();
-    let q = UnitQuaternion::rotation_between(&z, axis)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let q = UnitQuaternion::rotation_between(&z, axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
     q.to_rotation_matrix().into_inner()
 }
 
 fn urdf_origin(pose: &urdf_rs::Pose) -> Rt {
     Rt {
-        r: rotation_from_rpy(pose.rpy.0).to_rotation_matrix().into_inner(),
+        r: rotation_from_rpy(pose.rpy.0)
+            .to_rotation_matrix()
+            .into_inner(),
         t: Vector3::from(pose.xyz.0),
     }
 }
@@ -137,13 +182,28 @@ fn from_k_isometry(iso: &k::nalgebra::Isometry3<f64>) -> Rt {
     let m = r.matrix();
     Rt {
         r: Matrix3::from_fn(|i, j| m[(i, j)]),
-        t: Vector3::new(iso.translation.vector.x, iso.translation.vector.y, iso.translation.vector.z),
+        t: Vector3::new(
+            iso.translation.vector.x,
+            iso.translation.vector.y,
+            iso.translation.vector.z,
+        ),
     }
 }
 
-pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Result<RobotModel, ModelError> {
+pub(super) fn compile_robot(
+    robot: urdf_rs::Robot,
+    base: &str,
+    tip: &str,
+) -> Result<RobotModel, ModelError> {
     validate_tree(&robot)?;
-    let all_links = || robot.links.iter().map(|l| l.name.clone()).collect::<Vec<_>>();
+    let robot = without_meaningless_limits(robot);
+    let all_links = || {
+        robot
+            .links
+            .iter()
+            .map(|l| l.name.clone())
+            .collect::<Vec<_>>()
+    };
     for (role, link) in [("base", base), ("tip", tip)] {
         if !robot.links.iter().any(|l| l.name == link) {
             return Err(ModelError::LinkNotFound {
@@ -156,15 +216,21 @@ pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Res
 
     // k builds the tree; we walk it from the tip up to the base.
     let tree = k::Chain::<f64>::from(&robot);
-    let tip_node = tree.find_link(tip).ok_or_else(|| ModelError::LinkNotFound {
-        role: "tip",
-        link: tip.to_string(),
-        available: all_links(),
-    })?;
+    let tip_node = tree
+        .find_link(tip)
+        .ok_or_else(|| ModelError::LinkNotFound {
+            role: "tip",
+            link: tip.to_string(),
+            available: all_links(),
+        })?;
     let mut chain_nodes = Vec::new();
     let mut found_base = false;
     for node in tip_node.iter_ancestors() {
-        let is_base = node.link().as_ref().map(|l| l.name == base).unwrap_or(false);
+        let is_base = node
+            .link()
+            .as_ref()
+            .map(|l| l.name == base)
+            .unwrap_or(false);
         if is_base {
             found_base = true;
             break;
@@ -193,7 +259,10 @@ pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Res
         name: base.to_string(),
         after_joint: None,
         offset: Rt::IDENTITY,
-        shapes: urdf_links.get(base).map(|l| shapes_of_link(l)).unwrap_or_default(),
+        shapes: urdf_links
+            .get(base)
+            .map(|l| shapes_of_link(l))
+            .unwrap_or_default(),
     }];
     // `pending` = (frame of last moving joint after motion) _T_ (current link frame).
     let mut pending = Rt::IDENTITY;
@@ -266,13 +335,6 @@ pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Res
                     JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
                     _ => (l.lower, l.upper),
                 };
-                if lower > upper {
-                    return Err(ModelError::LimitsInverted {
-                        joint: name,
-                        lower,
-                        upper,
-                    });
-                }
                 for (field, value) in [("velocity", l.velocity), ("effort", l.effort)] {
                     if value < 0.0 {
                         return Err(ModelError::NegativeLimit {
@@ -283,7 +345,9 @@ pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Res
                     }
                 }
                 if l.velocity == 0.0 {
-                    warnings.push(format!("joint '{name}': velocity limit not given (0 in the URDF)"));
+                    warnings.push(format!(
+                        "joint '{name}': velocity limit not given (0 in the URDF)"
+                    ));
                 }
                 limits.push(JointLimits {
                     lower,
@@ -302,7 +366,10 @@ pub(super) fn compile_robot(robot: urdf_rs::Robot, base: &str, tip: &str) -> Res
             name: child.to_string(),
             after_joint: joint_names.len().checked_sub(1),
             offset: pending,
-            shapes: urdf_links.get(child).map(|l| shapes_of_link(l)).unwrap_or_default(),
+            shapes: urdf_links
+                .get(child)
+                .map(|l| shapes_of_link(l))
+                .unwrap_or_default(),
         });
     }
     if joint_names.is_empty() {

@@ -10,7 +10,7 @@ mod compile;
 mod limits_file;
 mod shapes;
 
-pub use builtin::{builtin_names, BuiltinRobot, BUILTIN_ROBOTS};
+pub use builtin::{builtin_names, BuiltinRobot, BUILTIN_ROBOTS, LIMITS_TOML};
 pub use limits_file::{LimitsFile, RobotExtraLimits};
 pub use shapes::{LinkShape, ShapeGeometry};
 
@@ -26,14 +26,19 @@ pub enum ModelError {
         source: std::io::Error,
     },
     #[error("malformed URDF{}: {message}", origin_suffix(.origin))]
-    Xml { origin: Option<PathBuf>, message: String },
+    Xml {
+        origin: Option<PathBuf>,
+        message: String,
+    },
     #[error("{role} link '{link}' not found in the URDF (links: {})", .available.join(", "))]
     LinkNotFound {
         role: &'static str,
         link: String,
         available: Vec<String>,
     },
-    #[error("no serial chain from base '{base}' to tip '{tip}': '{base}' is not an ancestor of '{tip}'")]
+    #[error(
+        "no serial chain from base '{base}' to tip '{tip}': '{base}' is not an ancestor of '{tip}'"
+    )]
     NoSerialChain { base: String, tip: String },
     #[error("the chain from '{base}' to '{tip}' has no moving joint")]
     NoMovingJoint { base: String, tip: String },
@@ -47,7 +52,11 @@ pub enum ModelError {
         value: f64,
     },
     #[error("joint '{joint}': lower limit {lower} is above upper limit {upper}")]
-    LimitsInverted { joint: String, lower: f64, upper: f64 },
+    LimitsInverted {
+        joint: String,
+        lower: f64,
+        upper: f64,
+    },
     #[error("joint '{joint}': {field} limit must be >= 0, got {value}")]
     NegativeLimit {
         joint: String,
@@ -171,7 +180,10 @@ impl Rt {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ConstRotation {
     /// Column j of R * C is `sign[j] * R.column(src[j])`.
-    SignedPermutation { src: [usize; 3], sign: [f64; 3] },
+    SignedPermutation {
+        src: [usize; 3],
+        sign: [f64; 3],
+    },
     General(Matrix3<f64>),
 }
 

@@ -7,14 +7,26 @@ use nalgebra::Vector3;
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 #[serde(tag = "type", rename_all = "lowercase")]
 pub enum ShapeGeometry {
-    Box { size: [f64; 3] },
+    Box {
+        size: [f64; 3],
+    },
     /// Axis along the local z; `length` is the full height.
-    Cylinder { radius: f64, length: f64 },
+    Cylinder {
+        radius: f64,
+        length: f64,
+    },
     /// Axis along the local z; `length` is the cylinder part, without the caps.
-    Capsule { radius: f64, length: f64 },
-    Sphere { radius: f64 },
+    Capsule {
+        radius: f64,
+        length: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
     /// Not a primitive: kept so callers can say which link lacks primitives.
-    Mesh { filename: String },
+    Mesh {
+        filename: String,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -28,7 +40,9 @@ pub(super) fn shapes_of_link(link: &urdf_rs::Link) -> Vec<LinkShape> {
         .iter()
         .map(|c| LinkShape {
             link_T_shape: Rt {
-                r: rotation_from_rpy(c.origin.rpy.0).to_rotation_matrix().into_inner(),
+                r: rotation_from_rpy(c.origin.rpy.0)
+                    .to_rotation_matrix()
+                    .into_inner(),
                 t: Vector3::from(c.origin.xyz.0),
             },
             geometry: match &c.geometry {

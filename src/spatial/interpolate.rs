@@ -4,7 +4,11 @@ use super::Pose;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// Slerp from `a` to `b` at fraction `s` along the shorter of the two arcs.
-pub fn slerp_shortest(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuaternion<f64> {
+pub fn slerp_shortest(
+    a: &UnitQuaternion<f64>,
+    b: &UnitQuaternion<f64>,
+    s: f64,
+) -> UnitQuaternion<f64> {
     let b = if a.coords.dot(&b.coords) < 0.0 {
         UnitQuaternion::new_unchecked(-b.into_inner())
     } else {
@@ -53,7 +57,11 @@ impl Se3Path {
 
     /// Pose at fraction s (not clamped: callers pass s from a time law in [0, 1]).
     pub fn at(&self, s: f64) -> Pose {
-        let p = self.start.translation.vector.lerp(&self.end.translation.vector, s);
+        let p = self
+            .start
+            .translation
+            .vector
+            .lerp(&self.end.translation.vector, s);
         let r = UnitQuaternion::from_scaled_axis(self.rotation_vector * s) * self.start.rotation;
         Isometry3::from_parts(Translation3::from(p), r)
     }
@@ -82,8 +90,18 @@ mod tests {
             UnitQuaternion::from_euler_angles(2.0, -0.4, 2.5),
         );
         let path = Se3Path::new(a, b);
-        assert!((path.at(0.0).to_homogeneous() - a.to_homogeneous()).abs().max() < 1e-12);
-        assert!((path.at(1.0).to_homogeneous() - b.to_homogeneous()).abs().max() < 1e-12);
+        assert!(
+            (path.at(0.0).to_homogeneous() - a.to_homogeneous())
+                .abs()
+                .max()
+                < 1e-12
+        );
+        assert!(
+            (path.at(1.0).to_homogeneous() - b.to_homogeneous())
+                .abs()
+                .max()
+                < 1e-12
+        );
         for s in [0.1, 0.5, 0.77] {
             let q = slerp_shortest(&a.rotation, &b.rotation, s);
             assert!(q.angle_to(&path.at(s).rotation) < 1e-12);

@@ -107,7 +107,11 @@ pub fn pose_from_rows(what: &str, rows: &[[f64; 4]; 4]) -> Result<Pose, SpatialE
     let flat: Vec<f64> = rows.iter().flatten().copied().collect();
     check_finite(what, &flat)?;
     let last = rows[3];
-    if last[0].abs() > 1e-9 || last[1].abs() > 1e-9 || last[2].abs() > 1e-9 || (last[3] - 1.0).abs() > 1e-9 {
+    if last[0].abs() > 1e-9
+        || last[1].abs() > 1e-9
+        || last[2].abs() > 1e-9
+        || (last[3] - 1.0).abs() > 1e-9
+    {
         return Err(SpatialError::BadHomogeneousRow {
             what: what.to_string(),
             row: last,
@@ -115,13 +119,15 @@ pub fn pose_from_rows(what: &str, rows: &[[f64; 4]; 4]) -> Result<Pose, SpatialE
     }
     let m = Matrix4::from_fn(|r, c| rows[r][c]);
     let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
-    rotation_from_matrix(what, &r).map(|rot| {
-        Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rot)
-    })
+    rotation_from_matrix(what, &r)
+        .map(|rot| Isometry3::from_parts(Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]), rot))
 }
 
 /// Unit quaternion of a rotation matrix that must already be a rotation (tolerance 1e-6).
-pub fn rotation_from_matrix(what: &str, r: &Matrix3<f64>) -> Result<UnitQuaternion<f64>, SpatialError> {
+pub fn rotation_from_matrix(
+    what: &str,
+    r: &Matrix3<f64>,
+) -> Result<UnitQuaternion<f64>, SpatialError> {
     check_finite(what, r.as_slice())?;
     let ortho_err = (r.transpose() * r - Matrix3::identity()).abs().max();
     let det = r.determinant();
@@ -144,7 +150,10 @@ pub fn rotation_from_rpy(rpy: [f64; 3]) -> UnitQuaternion<f64> {
 /// The desired quaternion is taken in the hemisphere of the current one, so the error always
 /// points along the shorter rotation.
 #[inline]
-pub fn quaternion_error(current: &UnitQuaternion<f64>, desired: &UnitQuaternion<f64>) -> Vector3<f64> {
+pub fn quaternion_error(
+    current: &UnitQuaternion<f64>,
+    desired: &UnitQuaternion<f64>,
+) -> Vector3<f64> {
     let (eta_e, eps_e) = (current.w, current.imag());
     let (mut eta_d, mut eps_d) = (desired.w, desired.imag());
     if eta_e * eta_d + eps_e.dot(&eps_d) < 0.0 {
@@ -191,10 +200,16 @@ mod tests {
         assert!((back.to_homogeneous() - p.to_homogeneous()).abs().max() < 1e-12);
         let mut rows = pose_to_rows(&p);
         rows[0][0] *= 2.0;
-        assert!(matches!(pose_from_rows("p", &rows), Err(SpatialError::NotARotation { .. })));
+        assert!(matches!(
+            pose_from_rows("p", &rows),
+            Err(SpatialError::NotARotation { .. })
+        ));
         let mut rows = pose_to_rows(&p);
         rows[3][3] = 0.5;
-        assert!(matches!(pose_from_rows("p", &rows), Err(SpatialError::BadHomogeneousRow { .. })));
+        assert!(matches!(
+            pose_from_rows("p", &rows),
+            Err(SpatialError::BadHomogeneousRow { .. })
+        ));
     }
 
     #[test]
@@ -210,7 +225,11 @@ mod tests {
         ));
         assert!(matches!(
             pose_from_xyz_xyzw("t", &[0.0; 6]),
-            Err(SpatialError::WrongLength { expected: 7, got: 6, .. })
+            Err(SpatialError::WrongLength {
+                expected: 7,
+                got: 6,
+                ..
+            })
         ));
     }
 }
