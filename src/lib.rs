@@ -5,6 +5,7 @@
 // Frames are written into names (`base_T_tcp`), as the conventions require.
 #![allow(non_snake_case)]
 
+pub mod calibration;
 pub mod cli;
 pub mod ik;
 pub mod kinematics;

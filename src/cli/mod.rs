@@ -2,6 +2,7 @@
 //! Exit codes: 0 ok, 1 the job ran but failed (result still printed), 2 bad input.
 
 mod args;
+mod calibrate;
 mod kin;
 
 use clap::{Parser, Subcommand};
@@ -45,6 +46,11 @@ pub enum Command {
     Fk(kin::FkArgs),
     /// Inverse kinematics to one or many target poses.
     Ik(kin::IkArgs),
+    /// Hand-eye calibration.
+    Calibrate {
+        #[command(subcommand)]
+        command: calibrate::CalibrateCommand,
+    },
 }
 
 /// Outcome of a command that ran: whether everything it was asked succeeded.
@@ -70,6 +76,7 @@ pub fn run() -> ExitCode {
         Command::Robots => kin::robots(),
         Command::Fk(a) => kin::fk(&a),
         Command::Ik(a) => kin::ik(&a),
+        Command::Calibrate { command } => calibrate::run(&command),
     };
     match result {
         Ok(Outcome::Ok) => ExitCode::SUCCESS,
