@@ -6,8 +6,10 @@
 #![allow(non_snake_case)]
 
 pub mod calibration;
+pub mod cell;
 pub mod cli;
 pub mod ik;
 pub mod kinematics;
 pub mod model;
+pub mod perception;
 pub mod spatial;

@@ -4,6 +4,7 @@
 mod args;
 mod calibrate;
 mod kin;
+mod perception;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -46,6 +47,10 @@ pub enum Command {
     Fk(kin::FkArgs),
     /// Inverse kinematics to one or many target poses.
     Ik(kin::IkArgs),
+    /// Validate a cell config (file or built-in name) and print a summary.
+    Check(perception::CheckArgs),
+    /// Perception input -> ranked grasp frames in the base frame, or a re-view request.
+    Grasps(perception::GraspsArgs),
     /// Hand-eye calibration.
     Calibrate {
         #[command(subcommand)]
@@ -76,6 +81,8 @@ pub fn run() -> ExitCode {
         Command::Robots => kin::robots(),
         Command::Fk(a) => kin::fk(&a),
         Command::Ik(a) => kin::ik(&a),
+        Command::Check(a) => perception::check(&a),
+        Command::Grasps(a) => perception::grasps(&a),
         Command::Calibrate { command } => calibrate::run(&command),
     };
     match result {
