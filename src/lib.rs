@@ -13,3 +13,4 @@ pub mod kinematics;
 pub mod model;
 pub mod perception;
 pub mod spatial;
+pub mod trajectory;
