@@ -3,11 +3,13 @@
 //! configurations, ready for the planner and the controller.
 
 pub mod config;
+pub mod pick;
 
 pub use config::{
     BinConfig, CameraConfig, CellConfig, ConfigProblems, Gripper, MotionConfig, RobotSpec,
     SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
 };
+pub use pick::{plan_pick, plan_settings, PickMotion, PickPlan, RejectedCandidate};
 
 use crate::ik::{solve_ik, IkSettings, Workspace};
 use crate::kinematics::{base_T_flange, forward_kinematics, Data};

@@ -5,6 +5,7 @@ mod args;
 mod calibrate;
 mod kin;
 mod perception;
+mod plan;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -51,6 +52,8 @@ pub enum Command {
     Check(perception::CheckArgs),
     /// Perception input -> ranked grasp frames in the base frame, or a re-view request.
     Grasps(perception::GraspsArgs),
+    /// Grasp estimation, motion planning and tracking: writes plan.json and trajectory.csv.
+    Plan(plan::PlanArgs),
     /// Hand-eye calibration.
     Calibrate {
         #[command(subcommand)]
@@ -83,6 +86,7 @@ pub fn run() -> ExitCode {
         Command::Ik(a) => kin::ik(&a),
         Command::Check(a) => perception::check(&a),
         Command::Grasps(a) => perception::grasps(&a),
+        Command::Plan(a) => plan::plan(&a),
         Command::Calibrate { command } => calibrate::run(&command),
     };
     match result {

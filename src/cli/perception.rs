@@ -5,7 +5,8 @@ use super::{emit, CliError, Outcome};
 use crate::cell::{Cell, CellConfig, CellError, Gripper, RobotSpec, ViewPoseSpec};
 use crate::ik::{solve_ik, IkSettings, Workspace};
 use crate::perception::{
-    estimate_grasps, CameraMount, Capture, Decision, GraspCandidate, PerceptionInput, Symmetry,
+    estimate_grasps, CameraMount, Capture, Decision, DepthImage, GraspCandidate, PerceptionInput,
+    PinholeCamera, Symmetry,
 };
 use crate::spatial::{quat_to_xyzw, Pose};
 use clap::Args;
@@ -30,7 +31,7 @@ pub struct GraspsArgs {
     pub perception: String,
 }
 
-fn pose_json(p: &Pose) -> Value {
+pub(super) fn pose_json(p: &Pose) -> Value {
     let t = p.translation.vector;
     json!({"position": [t.x, t.y, t.z], "quaternion_xyzw": quat_to_xyzw(&p.rotation)})
 }
@@ -39,7 +40,7 @@ fn v3(v: &Vector3<f64>) -> Value {
     json!([v.x, v.y, v.z])
 }
 
-fn load_cell(arg: &str) -> Result<Cell, CliError> {
+pub(super) fn load_cell(arg: &str) -> Result<Cell, CliError> {
     Cell::resolve(arg).map_err(|e| match e {
         CellError::Config(p) => CliError::BadInput(p.to_string()),
         other => CliError::BadInput(other.to_string()),
@@ -232,7 +233,7 @@ pub fn check(a: &CheckArgs) -> Result<Outcome, CliError> {
     Ok(if failed { Outcome::Failed } else { Outcome::Ok })
 }
 
-fn candidate_json(c: &GraspCandidate) -> Value {
+pub(super) fn candidate_json(c: &GraspCandidate) -> Value {
     json!({
         "object_id": c.object_id,
         "class": c.class,
@@ -254,12 +255,13 @@ fn candidate_json(c: &GraspCandidate) -> Value {
     })
 }
 
-pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
-    let cell = load_cell(&a.cell)?;
-    let path = Path::new(&a.perception);
-    let bad = |e: crate::perception::PerceptionError| {
-        CliError::BadInput(format!("{}: {e}", a.perception))
-    };
+/// The perception file, checked against the cell's object model, and its depth image.
+pub(super) fn load_perception(
+    cell: &Cell,
+    file: &str,
+) -> Result<(PerceptionInput, Option<(DepthImage, PinholeCamera)>), CliError> {
+    let path = Path::new(file);
+    let bad = |e: crate::perception::PerceptionError| CliError::BadInput(format!("{file}: {e}"));
     let input = PerceptionInput::from_file(path).map_err(bad)?;
     let problems = input.problems(cell.config.object.keypoints.len());
     if !problems.is_empty() {
@@ -267,6 +269,15 @@ pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
     }
     let dir = path.parent().unwrap_or(Path::new("."));
     let depth = input.load_depth(dir).map_err(bad)?;
+    Ok((input, depth))
+}
+
+pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
+    let cell = load_cell(&a.cell)?;
+    let (input, depth) = load_perception(&cell, &a.perception)?;
+    let bad = |e: crate::perception::PerceptionError| {
+        CliError::BadInput(format!("{}: {e}", a.perception))
+    };
     let cap = Capture::new(
         &input,
         Some(&cell.robot),

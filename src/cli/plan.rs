@@ -1,0 +1,167 @@
+//! `pickcell plan`: grasp estimation, motion planning and tracking in one go.
+
+use super::args::parse_floats;
+use super::perception::{candidate_json, load_cell, load_perception, pose_json};
+use super::{emit, CliError, Outcome};
+use crate::cell::{plan_pick, plan_settings, PickMotion};
+use crate::trajectory::write_trajectory_csv_file;
+use clap::Args;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct PlanArgs {
+    /// A cell config file or a built-in cell name.
+    #[arg(long, default_value = crate::cell::DEFAULT_CELL)]
+    pub cell: String,
+    /// Perception input (JSON).
+    #[arg(long)]
+    pub perception: String,
+    /// Start configuration (default: the cell's first view configuration).
+    #[arg(long)]
+    pub q0: Option<String>,
+    /// Output directory for plan.json and trajectory.csv (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
+    let cell = load_cell(&a.cell)?;
+    let (input, depth) = load_perception(&cell, &a.perception)?;
+    let q0 = match &a.q0 {
+        Some(text) => {
+            let q = parse_floats("--q0", text)?;
+            if q.len() != cell.robot.dof() {
+                return Err(CliError::BadInput(format!(
+                    "--q0: expected {} joint values, got {}",
+                    cell.robot.dof(),
+                    q.len()
+                )));
+            }
+            if let Some((i, v)) = cell.robot.first_limit_violation(&q) {
+                return Err(CliError::BadInput(format!(
+                    "--q0: joint '{}' = {v} is outside its limits [{}, {}]",
+                    cell.robot.joint_names[i],
+                    cell.robot.limits[i].lower,
+                    cell.robot.limits[i].upper
+                )));
+            }
+            q
+        }
+        None => cell
+            .view_configurations
+            .first()
+            .cloned()
+            .ok_or_else(|| CliError::BadInput("the cell has no view pose; give --q0".into()))?,
+    };
+    let settings = plan_settings(&cell).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let pick = plan_pick(
+        &cell,
+        &input,
+        depth.as_ref().map(|(i, c)| (i, *c)),
+        &q0,
+        &settings,
+    )
+    .map_err(|e| CliError::BadInput(e.to_string()))?;
+    std::fs::create_dir_all(&a.out).map_err(|source| CliError::Io {
+        path: a.out.display().to_string(),
+        source,
+    })?;
+
+    let rejected: Vec<Value> = pick
+        .grasps
+        .rejected
+        .iter()
+        .map(|r| serde_json::to_value(r).unwrap_or(Value::Null))
+        .collect();
+    let (kind, chosen, summary, trajectory) = match &pick.motion {
+        PickMotion::Grasp { candidate, plan } => (
+            "grasp",
+            candidate_json(&pick.grasps.candidates[*candidate]),
+            plan.summary(&cell.robot),
+            Some(&plan.result.samples),
+        ),
+        PickMotion::Review { plan } => {
+            let r = pick.grasps.review.as_ref();
+            (
+                "review_circle",
+                json!({
+                    "object_id": r.map(|r| r.object_id),
+                    "reason": r.map(|r| r.reason.clone()),
+                    "attempt": r.map(|r| r.attempt),
+                    "base_T_cam": r.map(|r| pose_json(&r.base_T_cam)),
+                }),
+                plan.summary(&cell.robot),
+                Some(&plan.result.samples),
+            )
+        }
+        PickMotion::None => match &pick.last_failure {
+            Some(plan) => ("none", Value::Null, plan.summary(&cell.robot), None),
+            None => {
+                let doc = json!({
+                    "cell": cell.config.name, "motion": "none", "status": "nothing_to_grasp",
+                    "message": "no candidate to plan for", "tried": pick.tried,
+                    "rejected": rejected, "q0": q0,
+                });
+                write_json(&a.out.join("plan.json"), &doc)?;
+                emit(&json!({"status": "nothing_to_grasp", "out": a.out}))?;
+                eprintln!(
+                    "plan: nothing to grasp ({} objects rejected)",
+                    rejected.len()
+                );
+                return Ok(Outcome::Failed);
+            }
+        },
+    };
+    let doc = json!({
+        "cell": cell.config.name,
+        "robot": cell.robot.name,
+        "motion": kind,
+        "chosen": chosen,
+        "q0": q0,
+        "plan": summary,
+        "tried": pick.tried,
+        "rejected": rejected,
+        "warnings": pick.grasps.warnings,
+    });
+    write_json(&a.out.join("plan.json"), &doc)?;
+    let csv = a.out.join("trajectory.csv");
+    if let Some(t) = trajectory {
+        write_trajectory_csv_file(&csv, t).map_err(|e| CliError::Output(e.to_string()))?;
+    } else if csv.exists() {
+        // A stale trajectory from an earlier run must not pass for this plan's.
+        std::fs::remove_file(&csv).map_err(|source| CliError::Io {
+            path: csv.display().to_string(),
+            source,
+        })?;
+    }
+    let ok = pick.ok();
+    emit(&json!({
+        "status": if ok { "ok" } else { "failed" },
+        "motion": kind,
+        "message": summary.message,
+        "duration_s": summary.duration,
+        "t_a": summary.t_a,
+        "t_f": summary.t_f,
+        "max_position_error_m": summary.tracking.max_position_error,
+        "max_orientation_error_rad": summary.tracking.max_orientation_error,
+        "min_manipulability": summary.tracking.min_manipulability,
+        "out": a.out,
+    }))?;
+    eprintln!(
+        "plan: {kind}, {}, {:.2} s of motion, {} candidate(s) tried before it; wrote {}",
+        summary.message,
+        summary.duration,
+        pick.tried.len(),
+        a.out.display()
+    );
+    Ok(if ok { Outcome::Ok } else { Outcome::Failed })
+}
+
+fn write_json(path: &std::path::Path, v: &Value) -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(v).map_err(|e| CliError::Output(e.to_string()))?;
+    std::fs::write(path, text + "\n").map_err(|source| CliError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
