@@ -8,6 +8,7 @@
 pub mod calibration;
 pub mod cell;
 pub mod cli;
+pub mod collision;
 pub mod ik;
 pub mod kinematics;
 pub mod model;
