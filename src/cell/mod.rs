@@ -4,11 +4,13 @@
 
 pub mod config;
 pub mod pick;
+pub mod scene;
 
 pub use config::{
     BinConfig, CameraConfig, CellConfig, ConfigProblems, Gripper, MotionConfig, RobotSpec,
     SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
 };
+pub use scene::{check_motion, collision_scene, CellScene, MotionCollision};
 pub use pick::{plan_pick, plan_settings, PickMotion, PickPlan, RejectedCandidate};
 
 use crate::ik::{solve_ik, IkSettings, Workspace};

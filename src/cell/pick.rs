@@ -1,6 +1,7 @@
 //! One pick, planned: perception → ranked grasps → the first candidate whose motion plans
 //! cleanly (or the re-view circle). The same call serves `pickcell plan` and the simulated cell.
 
+use super::scene::{check_motion, CellScene, MotionCollision};
 use super::{Cell, CellError};
 use crate::perception::CameraMount;
 use crate::perception::{
@@ -76,6 +77,8 @@ pub struct PickPlan {
     pub tried: Vec<RejectedCandidate>,
     /// The last failed motion plan, kept so a caller can report why nothing planned.
     pub last_failure: Option<Box<GraspPlan>>,
+    /// Collision check of the chosen motion (clear whenever a motion was chosen).
+    pub collision: Option<MotionCollision>,
 }
 
 impl PickPlan {
@@ -85,10 +88,12 @@ impl PickPlan {
 }
 
 /// Runs grasp estimation on one capture and plans the motion from `q0`: the re-view circle when
-/// perception asks for it, otherwise the best-ranked candidate whose plan succeeds, returning to
-/// the cell's first view pose after the lift.
+/// perception asks for it, otherwise the best-ranked candidate whose plan succeeds and is clear
+/// of collisions, returning to the cell's first view pose after the lift. A motion that collides
+/// is never chosen.
 pub fn plan_pick(
     cell: &Cell,
+    scene: &CellScene,
     input: &PerceptionInput,
     depth: Option<(&DepthImage, PinholeCamera)>,
     q0: &[f64],
@@ -125,26 +130,37 @@ pub fn plan_pick(
         };
         let plan = plan_review_circle(&cell.robot, q0, &tcp_T_cam, &arc, settings)
             .map_err(|e| build(vec![e.to_string()]))?;
-        let motion = if plan.is_ok() {
-            PickMotion::Review {
-                plan: Box::new(plan),
-            }
-        } else {
-            PickMotion::None
-        };
-        let tried = match &motion {
-            PickMotion::None => vec![RejectedCandidate {
+        let mut tried = Vec::new();
+        let mut collision = None;
+        let motion = if !plan.is_ok() {
+            tried.push(RejectedCandidate {
                 object_id: review.object_id,
                 grasp: "review_circle".into(),
-                reason: "the re-view circle did not plan".into(),
-            }],
-            _ => Vec::new(),
+                reason: plan.result.status.describe(),
+            });
+            PickMotion::None
+        } else {
+            let check = check_motion(cell, scene, &plan.result.samples, None)?;
+            if check.clear {
+                collision = Some(check);
+                PickMotion::Review {
+                    plan: Box::new(plan),
+                }
+            } else {
+                tried.push(RejectedCandidate {
+                    object_id: review.object_id,
+                    grasp: "review_circle".into(),
+                    reason: check.describe(),
+                });
+                PickMotion::None
+            }
         };
         return Ok(PickPlan {
             grasps,
             motion,
             tried,
             last_failure: None,
+            collision,
         });
     }
 
@@ -153,21 +169,28 @@ pub fn plan_pick(
     for (i, c) in grasps.candidates.iter().enumerate() {
         let plan = plan_grasp(&cell.robot, q0, &c.base_T_grasp, &after, settings)
             .map_err(|e| build(vec![e.to_string()]))?;
-        if plan.is_ok() {
-            return Ok(PickPlan {
-                motion: PickMotion::Grasp {
-                    candidate: i,
-                    plan: Box::new(plan),
-                },
-                grasps,
-                tried,
-                last_failure,
-            });
-        }
+        let reason = if plan.is_ok() {
+            let check = check_motion(cell, scene, &plan.result.samples, Some(&c.base_T_grasp))?;
+            if check.clear {
+                return Ok(PickPlan {
+                    motion: PickMotion::Grasp {
+                        candidate: i,
+                        plan: Box::new(plan),
+                    },
+                    grasps,
+                    tried,
+                    last_failure,
+                    collision: Some(check),
+                });
+            }
+            format!("collision: {}", check.describe())
+        } else {
+            plan.result.status.describe()
+        };
         tried.push(RejectedCandidate {
             object_id: c.object_id,
             grasp: c.grasp_name.clone(),
-            reason: plan.result.status.describe(),
+            reason,
         });
         last_failure = Some(Box::new(plan));
     }
@@ -176,5 +199,6 @@ pub fn plan_pick(
         motion: PickMotion::None,
         tried,
         last_failure,
+        collision: None,
     })
 }

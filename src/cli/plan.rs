@@ -3,7 +3,7 @@
 use super::args::parse_floats;
 use super::perception::{candidate_json, load_cell, load_perception, pose_json};
 use super::{emit, CliError, Outcome};
-use crate::cell::{plan_pick, plan_settings, PickMotion};
+use crate::cell::{collision_scene, plan_pick, plan_settings, PickMotion};
 use crate::trajectory::write_trajectory_csv_file;
 use clap::Args;
 use serde_json::{json, Value};
@@ -55,8 +55,10 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
             .ok_or_else(|| CliError::BadInput("the cell has no view pose; give --q0".into()))?,
     };
     let settings = plan_settings(&cell).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let scene = collision_scene(&cell).map_err(|e| CliError::BadInput(e.to_string()))?;
     let pick = plan_pick(
         &cell,
+        &scene,
         &input,
         depth.as_ref().map(|(i, c)| (i, *c)),
         &q0,
@@ -120,6 +122,7 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         "chosen": chosen,
         "q0": q0,
         "plan": summary,
+        "collision": pick.collision,
         "tried": pick.tried,
         "rejected": rejected,
         "warnings": pick.grasps.warnings,

@@ -1,0 +1,81 @@
+//! The seed cells' collision scenes: view poses are clear, and a motion driven through the bin
+//! wall is caught by the same check `pickcell plan` gates on.
+
+use pickcell::cell::{collision_scene, Cell};
+use pickcell::collision::{
+    check_trajectory, CollisionData, TrajectoryCheckSettings, TrajectoryStatus,
+};
+
+const CELLS: [&str; 3] = [
+    "aubo_i3_bobbins",
+    "panda_auto_parts",
+    "denso_vs6556_usb_packs",
+];
+
+#[test]
+fn view_poses_of_the_seed_cells_are_collision_free() {
+    for name in CELLS {
+        let cell = Cell::resolve(name).unwrap();
+        let scene = collision_scene(&cell).unwrap();
+        let mut data = CollisionData::new(&cell.robot);
+        for (view, q) in cell.config.view_poses.iter().zip(&cell.view_configurations) {
+            let samples = [(0.0, q.as_slice())];
+            let r = check_trajectory(
+                &cell.robot,
+                &scene.robot,
+                &mut data,
+                &cell.world_T_base,
+                &samples,
+                &[&scene.obstacles],
+                &TrajectoryCheckSettings::default(),
+            )
+            .unwrap();
+            assert_eq!(
+                r.status,
+                TrajectoryStatus::Clear,
+                "{name} view '{}': {:?}",
+                view.name,
+                r.first_collision
+            );
+            assert!(r.min_distance >= r.margin, "{name} view '{}'", view.name);
+        }
+    }
+}
+
+#[test]
+fn a_tool_driven_into_the_bin_floor_is_caught() {
+    // Move the TCP from the view pose to 2 cm below the bin's inner floor centre (IK); the
+    // joint-space path between the two configurations must be reported as a collision.
+    use pickcell::ik::{solve_ik, IkSettings, Workspace};
+    for name in CELLS {
+        let cell = Cell::resolve(name).unwrap();
+        let scene = collision_scene(&cell).unwrap();
+        let q0 = cell.view_configurations[0].clone();
+        let view = cell.base_T_tcp(&q0).unwrap();
+        let bin = cell.base_T_bin();
+        let mut below = view;
+        below.translation.vector = bin.translation.vector;
+        below.translation.vector.z -= 0.02;
+        let mut ws = Workspace::new(&cell.robot);
+        let ik = solve_ik(&cell.robot, &mut ws, &below, &q0, &IkSettings::default()).unwrap();
+        assert!(
+            ik.success(),
+            "{name}: the pose below the floor is reachable"
+        );
+        let samples = [(0.0, q0.as_slice()), (1.0, ik.q.as_slice())];
+        let mut data = CollisionData::new(&cell.robot);
+        let r = check_trajectory(
+            &cell.robot,
+            &scene.robot,
+            &mut data,
+            &cell.world_T_base,
+            &samples,
+            &[&scene.obstacles],
+            &TrajectoryCheckSettings::default(),
+        )
+        .unwrap();
+        assert_eq!(r.status, TrajectoryStatus::Collision, "{name}");
+        let e = r.first_collision.unwrap();
+        assert!(e.time > 0.0 && e.time <= 1.0, "{name}: {e:?}");
+    }
+}
