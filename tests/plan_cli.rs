@@ -204,3 +204,53 @@ fn plan_rejects_bad_input_with_exit_2() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("expected 7 joint values"));
 }
+
+#[test]
+fn check_motion_passes_a_planned_trajectory_and_catches_one_through_the_bin() {
+    let name = "aubo_i3_bobbins";
+    let out = std::env::temp_dir().join("pickcell_check_motion_test");
+    let _ = std::fs::remove_dir_all(&out);
+    let (code, _) = run_plan(name, &format!("tests/data/perception/{name}.json"), &out);
+    assert_eq!(code, 0);
+    let csv = out.join("trajectory.csv");
+    let check = |path: &Path| {
+        let o = Command::new(env!("CARGO_BIN_EXE_pickcell"))
+            .args(["check-motion", "--cell", name, "--trajectory"])
+            .arg(path)
+            .output()
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        (o.status.code().unwrap_or(-1), v)
+    };
+    let (code, v) = check(&csv);
+    assert_eq!(code, 0, "{v}");
+    assert_eq!(v["clear"], true);
+
+    // Two samples: the view configuration, then half a second later the grasp configuration
+    // with the shoulder and elbow pushed 0.6 rad further down: the path between them cuts
+    // through the bin, with no sample inside it.
+    let (header, rows) = read_csv(&csv);
+    let first = rows[0].clone();
+    let mut bad = rows[rows.len() / 2].clone();
+    bad[0] = format!("{}", first[0].parse::<f64>().unwrap() + 0.5);
+    for j in [2, 3] {
+        bad[j] = format!("{}", bad[j].parse::<f64>().unwrap() + 0.6);
+    }
+    let through = out.join("through.csv");
+    let text = [header.join(","), first.join(","), bad.join(",")].join("\n");
+    std::fs::write(&through, text).unwrap();
+    let (code, v) = check(&through);
+    assert_eq!(code, 1, "{v}");
+    let t = v["first_collision"]["time"].as_f64().unwrap();
+    assert!(
+        t > 0.0 && t < 0.5,
+        "the collision lies between the two samples: {t}"
+    );
+    assert!(
+        v["first_collision"]["pair"]["b"]
+            .as_str()
+            .unwrap()
+            .starts_with("bin."),
+        "{v}"
+    );
+}

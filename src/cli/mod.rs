@@ -3,6 +3,7 @@
 
 mod args;
 mod calibrate;
+mod check_motion;
 mod kin;
 mod perception;
 mod plan;
@@ -54,6 +55,8 @@ pub enum Command {
     Grasps(perception::GraspsArgs),
     /// Grasp estimation, motion planning and tracking: writes plan.json and trajectory.csv.
     Plan(plan::PlanArgs),
+    /// Collision check of an existing trajectory.csv against the cell; exit 1 on a collision.
+    CheckMotion(check_motion::CheckMotionArgs),
     /// Hand-eye calibration.
     Calibrate {
         #[command(subcommand)]
@@ -87,6 +90,7 @@ pub fn run() -> ExitCode {
         Command::Check(a) => perception::check(&a),
         Command::Grasps(a) => perception::grasps(&a),
         Command::Plan(a) => plan::plan(&a),
+        Command::CheckMotion(a) => check_motion::check_motion_cmd(&a),
         Command::Calibrate { command } => calibrate::run(&command),
     };
     match result {
