@@ -58,7 +58,6 @@ pub struct Workspace {
     pub kin: Data,
     /// Warm start of the inverse iteration for the smallest eigenvector of J J^T.
     pub(crate) min_dir: Vector6<f64>,
-    pub(crate) nullspace: Vec<f64>,
 }
 
 impl Workspace {
@@ -66,7 +65,6 @@ impl Workspace {
         Workspace {
             kin: Data::new(model),
             min_dir: Vector6::repeat(1.0 / 6f64.sqrt()),
-            nullspace: vec![0.0; model.dof()],
         }
     }
 
@@ -175,31 +173,31 @@ pub fn clik_step(
     let a = jjt_lower(jac);
     let (factor, sigma, damping) = dls_factor(&a, settings, b_norm, &mut ws.min_dir)
         .ok_or(IkError::NonFinite { what: "Jacobian" })?;
-    let y = Vector6::from(factor.solve(&b));
-    for (qd, col) in qdot.iter_mut().zip(jac) {
-        *qd = col.dot(&y);
-    }
-
+    let mut rhs = b;
     if model.dof() > 6 && settings.nullspace_gain > 0.0 {
         // qdot_0 = -k0 grad w, w = 1/(2n) sum ((q_i - mid_i) / range_i)^2: pushes joints to
-        // mid-range without disturbing the task (projected by I - J^+ J).
+        // mid-range without disturbing the task. J^+ b + (I - J^+ J) qdot_0 is computed as
+        // qdot_0 + J^T A^-1 (b - J qdot_0): one solve instead of two. qdot holds qdot_0 first.
         let n = model.dof() as f64;
-        let mut jq0 = Vector6::zeros();
-        for i in 0..q.len() {
-            let l = &model.limits[i];
+        for ((qd, &qi), l) in qdot.iter_mut().zip(q).zip(&model.limits) {
             let range = l.upper - l.lower;
-            let g = if range.is_finite() && range > 0.0 {
-                -settings.nullspace_gain * (q[i] - l.mid()) / (n * range * range)
+            *qd = if range.is_finite() && range > 0.0 {
+                -settings.nullspace_gain * (qi - l.mid()) / (n * range * range)
             } else {
                 0.0
             };
-            ws.nullspace[i] = g;
-            jq0 += jac[i] * g;
         }
-        let z = Vector6::from(factor.solve(&jq0.into()));
-        for i in 0..q.len() {
-            qdot[i] += ws.nullspace[i] - jac[i].dot(&z);
+        for (col, &g) in jac.iter().zip(qdot.iter()) {
+            for (r, c) in rhs.iter_mut().zip(col.iter()) {
+                *r -= c * g;
+            }
         }
+    } else {
+        qdot.fill(0.0);
+    }
+    let y = Vector6::from(factor.solve(&rhs));
+    for (qd, col) in qdot.iter_mut().zip(jac) {
+        *qd += col.dot(&y);
     }
     Ok(ClikStepInfo {
         position_error: e_p,

@@ -12,10 +12,14 @@ pub(crate) type Sym6 = [[f64; 6]; 6];
 pub(crate) fn jjt_lower(cols: &[Vector6<f64>]) -> Sym6 {
     let mut a = [[0.0; 6]; 6];
     for c in cols {
-        for i in 0..6 {
+        let c: &[f64; 6] = &c.data.0[0];
+        for (i, row) in a.iter_mut().enumerate() {
             let ci = c[i];
-            for j in 0..=i {
-                a[i][j] += ci * c[j];
+            // Rows are filled up to an even length (one entry past the diagonal on even rows,
+            // which is in the unused upper part) so the products pair up into SIMD lanes.
+            let len = (i + 2) & !1;
+            for (aij, cj) in row[..len].iter_mut().zip(&c[..len]) {
+                *aij += ci * cj;
             }
         }
     }
@@ -54,24 +58,28 @@ impl Ldlt6 {
         // In place on a copy: entry (i, j) of A is read just before L's (i, j) replaces it, and
         // the diagonal holds D.
         let mut l = *a;
+        let mut d = [0.0; 6];
         let mut d_inv = [0.0; 6];
         for j in 0..6 {
-            let mut dj = l[j][j] + shift;
-            for k in 0..j {
-                dj -= l[j][k] * l[j][k] * l[k][k];
+            let (done, below) = l.split_at_mut(j + 1);
+            let rj = &mut done[j];
+            let mut dj = rj[j] + shift;
+            for (ljk, dk) in rj[..j].iter().zip(&d[..j]) {
+                dj -= ljk * ljk * dk;
             }
             // `!(dj > 0)` also rejects NaN.
             if !(dj > 0.0) {
                 return None;
             }
-            l[j][j] = dj;
+            rj[j] = dj;
+            d[j] = dj;
             d_inv[j] = 1.0 / dj;
-            for i in j + 1..6 {
-                let mut s = l[i][j];
-                for k in 0..j {
-                    s -= l[i][k] * l[j][k] * l[k][k];
+            for ri in below.iter_mut() {
+                let mut s = ri[j];
+                for ((lik, ljk), dk) in ri[..j].iter().zip(&rj[..j]).zip(&d[..j]) {
+                    s -= lik * ljk * dk;
                 }
-                l[i][j] = s * d_inv[j];
+                ri[j] = s * d_inv[j];
             }
         }
         Some(Ldlt6 { l, d_inv })

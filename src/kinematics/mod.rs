@@ -3,7 +3,7 @@
 //! Algorithms are free functions over an immutable [`RobotModel`] and a reusable [`Data`]
 //! workspace (the Pinocchio split): nothing allocates after `Data::new`.
 
-use crate::model::{JointKind, RobotModel, Rt};
+use crate::model::{ConstRotation, JointKind, JointOrigin, RobotModel, Rt};
 use crate::spatial::Pose;
 use nalgebra::{DMatrix, Vector3, Vector6};
 
@@ -23,6 +23,9 @@ pub struct Data {
     pub(crate) base_T_tcp: Rt,
     /// Jacobian columns [vx vy vz wx wy wz] at the TCP origin, in base axes.
     pub(crate) jac: Vec<Vector6<f64>>,
+    /// (sin q_i, cos q_i) of rotational joints, computed in a pass of their own so that the
+    /// frame loop has no calls (a call spills every vector register).
+    sincos: Vec<(f64, f64)>,
 }
 
 impl Data {
@@ -31,6 +34,7 @@ impl Data {
             frames: vec![Rt::IDENTITY; model.dof()],
             base_T_tcp: Rt::IDENTITY,
             jac: vec![Vector6::zeros(); model.dof()],
+            sincos: vec![(0.0, 1.0); model.dof()],
         }
     }
 
@@ -64,6 +68,81 @@ fn check_dof(model: &RobotModel, q: &[f64]) -> Result<(), KinematicsError> {
     Ok(())
 }
 
+/// Columns of a rotation matrix (nalgebra's column-major storage).
+type Cols = [[f64; 3]; 3];
+
+#[inline(always)]
+fn cols(r: &nalgebra::Matrix3<f64>) -> &Cols {
+    &r.data.0
+}
+
+/// `r * p` summed in the order of nalgebra's `Matrix3 * Vector3`, ((r0 p0 + r1 p1) + r2 p2), so
+/// results stay bit-identical to the composed-`Rt` form.
+#[inline(always)]
+fn rotate(r: &Cols, p: &[f64; 3]) -> [f64; 3] {
+    let mut v = [0.0; 3];
+    for k in 0..3 {
+        v[k] = r[0][k] * p[0] + r[1][k] * p[1] + r[2][k] * p[2];
+    }
+    v
+}
+
+#[inline(always)]
+fn add3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+/// Columns (a, b) of the origin's rotated frame turned by the joint angle: (c a + s b, c b - s a).
+#[inline(always)]
+fn turn(a: &[f64; 3], ca: f64, sa: f64, b: &[f64; 3], cb: f64, sb: f64) -> ([f64; 3], [f64; 3]) {
+    let mut x = [0.0; 3];
+    let mut y = [0.0; 3];
+    for k in 0..3 {
+        x[k] = a[k] * ca + b[k] * sb;
+        y[k] = b[k] * cb - a[k] * sa;
+    }
+    (x, y)
+}
+
+/// `base_T_joint` after the motion of one joint, from the previous joint frame `prev`.
+#[inline(always)]
+fn joint_frame(prev: &Rt, origin: &JointOrigin, kind: JointKind, qi: f64, sc: (f64, f64)) -> Rt {
+    let r = cols(&prev.r);
+    let t = add3(&prev.t.into(), &rotate(r, &origin.translation.into()));
+    let out: Cols;
+    let mut t = t;
+    match kind {
+        JointKind::Revolute | JointKind::Continuous => {
+            let (s, c) = sc;
+            match &origin.rotation {
+                ConstRotation::SignedPermutation { src, sign } => {
+                    // The signs fold into c and s exactly (multiplying by ±1 only flips a sign).
+                    let (a, b) = (&r[src[0] as usize], &r[src[1] as usize]);
+                    let z = &r[src[2] as usize];
+                    let (x, y) = turn(a, c * sign[0], s * sign[0], b, c * sign[1], s * sign[1]);
+                    out = [x, y, [z[0] * sign[2], z[1] * sign[2], z[2] * sign[2]]];
+                }
+                ConstRotation::General(m) => {
+                    let m = cols(m);
+                    let (a, b, z) = (rotate(r, &m[0]), rotate(r, &m[1]), rotate(r, &m[2]));
+                    let (x, y) = turn(&a, c, s, &b, c, s);
+                    out = [x, y, z];
+                }
+            }
+        }
+        JointKind::Prismatic => {
+            out = cols(&origin.rotation.right_multiply(&prev.r)).to_owned();
+            for k in 0..3 {
+                t[k] += out[2][k] * qi;
+            }
+        }
+    }
+    Rt {
+        r: nalgebra::Matrix3::from_data(nalgebra::ArrayStorage(out)),
+        t: Vector3::from(t),
+    }
+}
+
 /// Computes every joint frame and the TCP pose; returns `base_T_tcp`.
 #[inline]
 pub fn forward_kinematics<'a>(
@@ -72,27 +151,29 @@ pub fn forward_kinematics<'a>(
     q: &[f64],
 ) -> Result<&'a Rt, KinematicsError> {
     check_dof(model, q)?;
-    let mut cur = Rt::IDENTITY;
-    for i in 0..q.len() {
-        let mut f = model.origins[i].apply_to(&cur);
-        match model.kinds[i] {
-            JointKind::Revolute | JointKind::Continuous => {
-                // libm's sincos shares one range reduction: about half the cost of std's sin_cos here.
-                let (s, c) = libm::sincos(q[i]);
-                let c0 = f.r.column(0).into_owned();
-                let c1 = f.r.column(1).into_owned();
-                f.r.set_column(0, &(c0 * c + c1 * s));
-                f.r.set_column(1, &(c1 * c - c0 * s));
-            }
-            JointKind::Prismatic => {
-                let z = f.r.column(2).into_owned();
-                f.t += z * q[i];
-            }
+    for ((sc, kind), &qi) in data.sincos.iter_mut().zip(&model.kinds).zip(q) {
+        if kind.is_rotational() {
+            // libm's sincos shares one range reduction: about half the cost of std's sin_cos here.
+            *sc = libm::sincos(qi);
         }
-        data.frames[i] = f;
-        cur = f;
     }
-    data.base_T_tcp = cur.compose(&model.last_T_tcp);
+    let joints = model
+        .origins
+        .iter()
+        .zip(&model.kinds)
+        .zip(q)
+        .zip(&data.sincos);
+    for (i, (((origin, kind), &qi), &sc)) in joints.enumerate() {
+        // The previous frame is read where it was stored: the permuted column loads index
+        // memory, and a running copy on the stack would be stored twice.
+        let (done, rest) = data.frames.split_at_mut(i);
+        let prev = done.last().unwrap_or(&Rt::IDENTITY);
+        if let Some(f) = rest.first_mut() {
+            *f = joint_frame(prev, origin, *kind, qi, sc);
+        }
+    }
+    let last = data.frames.last().unwrap_or(&Rt::IDENTITY);
+    data.base_T_tcp = last.compose(&model.last_T_tcp);
     Ok(&data.base_T_tcp)
 }
 
@@ -102,14 +183,20 @@ pub fn forward_kinematics<'a>(
 pub fn jacobian(model: &RobotModel, data: &mut Data, q: &[f64]) -> Result<(), KinematicsError> {
     forward_kinematics(model, data, q)?;
     let pe = data.base_T_tcp.t;
-    for i in 0..q.len() {
-        let f = &data.frames[i];
-        let z: Vector3<f64> = f.r.column(2).into_owned();
-        data.jac[i] = if model.kinds[i].is_rotational() {
-            let v = z.cross(&(pe - f.t));
-            Vector6::new(v.x, v.y, v.z, z.x, z.y, z.z)
+    for ((col, f), kind) in data.jac.iter_mut().zip(&data.frames).zip(&model.kinds) {
+        let z = &cols(&f.r)[2];
+        *col = if kind.is_rotational() {
+            let d = [pe.x - f.t.x, pe.y - f.t.y, pe.z - f.t.z];
+            Vector6::new(
+                z[1] * d[2] - z[2] * d[1],
+                z[2] * d[0] - z[0] * d[2],
+                z[0] * d[1] - z[1] * d[0],
+                z[0],
+                z[1],
+                z[2],
+            )
         } else {
-            Vector6::new(z.x, z.y, z.z, 0.0, 0.0, 0.0)
+            Vector6::new(z[0], z[1], z[2], 0.0, 0.0, 0.0)
         };
     }
     Ok(())

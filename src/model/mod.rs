@@ -174,6 +174,19 @@ impl Rt {
     }
 }
 
+/// A coordinate axis, used as a column index that the compiler knows is in 0..3.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Axis {
+    X = 0,
+    Y = 1,
+    Z = 2,
+}
+
+impl Axis {
+    pub const ALL: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+}
+
 /// A constant rotation as applied on the right of a running rotation, R * C. Most joint
 /// origins of real arms are signed axis permutations (rpy of multiples of pi/2), for which the
 /// product is a reordering of R's columns with sign flips and needs no multiplication.
@@ -181,7 +194,7 @@ impl Rt {
 pub enum ConstRotation {
     /// Column j of R * C is `sign[j] * R.column(src[j])`.
     SignedPermutation {
-        src: [usize; 3],
+        src: [Axis; 3],
         sign: [f64; 3],
     },
     General(Matrix3<f64>),
@@ -190,7 +203,7 @@ pub enum ConstRotation {
 impl ConstRotation {
     /// Classifies `c` exactly: a signed permutation only when every entry is exactly 0 or ±1.
     pub fn new(c: &Matrix3<f64>) -> ConstRotation {
-        let mut src = [0usize; 3];
+        let mut src = [Axis::X; 3];
         let mut sign = [0.0; 3];
         for j in 0..3 {
             let col = c.column(j);
@@ -198,7 +211,7 @@ impl ConstRotation {
             if nonzero.len() != 1 || col[nonzero[0]].abs() != 1.0 {
                 return ConstRotation::General(*c);
             }
-            src[j] = nonzero[0];
+            src[j] = Axis::ALL[nonzero[0]];
             sign[j] = col[nonzero[0]];
         }
         ConstRotation::SignedPermutation { src, sign }
@@ -208,9 +221,9 @@ impl ConstRotation {
     pub fn right_multiply(&self, r: &Matrix3<f64>) -> Matrix3<f64> {
         match self {
             ConstRotation::SignedPermutation { src, sign } => {
-                let c0 = r.column(src[0]) * sign[0];
-                let c1 = r.column(src[1]) * sign[1];
-                let c2 = r.column(src[2]) * sign[2];
+                let c0 = r.column(src[0] as usize) * sign[0];
+                let c1 = r.column(src[1] as usize) * sign[1];
+                let c2 = r.column(src[2] as usize) * sign[2];
                 Matrix3::from_columns(&[c0, c1, c2])
             }
             ConstRotation::General(c) => r * c,
