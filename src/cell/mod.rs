@@ -10,8 +10,8 @@ pub use config::{
     BinConfig, CameraConfig, CellConfig, ConfigProblems, Gripper, MotionConfig, RobotSpec,
     SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
 };
-pub use scene::{check_motion, collision_scene, CellScene, MotionCollision};
 pub use pick::{plan_pick, plan_settings, PickMotion, PickPlan, RejectedCandidate};
+pub use scene::{check_motion, collision_scene, CellScene, MotionCollision};
 
 use crate::ik::{solve_ik, IkSettings, Workspace};
 use crate::kinematics::{base_T_flange, forward_kinematics, Data};
