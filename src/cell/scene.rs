@@ -26,12 +26,6 @@ pub struct CellScene {
     pub tool_body: &'static str,
 }
 
-impl CellScene {
-    pub fn data(&self, cell: &Cell) -> CollisionData {
-        CollisionData::new(&cell.robot)
-    }
-}
-
 /// Tool geometry from the config's gripper. The config gives the fingers (or the cup diameter)
 /// only; the palm and the cup body are sized from them, as stated here.
 pub fn tool_geometry(gripper: &Gripper) -> ToolGeometry {

@@ -70,12 +70,8 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         source,
     })?;
 
-    let rejected: Vec<Value> = pick
-        .grasps
-        .rejected
-        .iter()
-        .map(|r| serde_json::to_value(r).unwrap_or(Value::Null))
-        .collect();
+    let rejected =
+        serde_json::to_value(&pick.grasps.rejected).map_err(|e| CliError::Output(e.to_string()))?;
     let (kind, chosen, summary, trajectory) = match &pick.motion {
         PickMotion::Grasp { candidate, plan } => (
             "grasp",
@@ -109,7 +105,7 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
                 emit(&json!({"status": "nothing_to_grasp", "out": a.out}))?;
                 eprintln!(
                     "plan: nothing to grasp ({} objects rejected)",
-                    rejected.len()
+                    pick.grasps.rejected.len()
                 );
                 return Ok(Outcome::Failed);
             }
