@@ -13,5 +13,6 @@ pub mod ik;
 pub mod kinematics;
 pub mod model;
 pub mod perception;
+pub mod sim;
 pub mod spatial;
 pub mod trajectory;
