@@ -46,8 +46,8 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn plan_writes_a_limit_respecting_trajectory_for_every_seed_cell() {
-    // The Panda example's candidates currently all fail (self-collision of the wrist capsules,
-    // a joint-7 limit): it must then say so and write no trajectory. The other two must plan.
+    // A cell whose candidates all fail must say so and write no trajectory; but each seed
+    // example has a plannable grasp (the Panda's after the 180° flip of its second candidate).
     let mut planned = Vec::new();
     for name in CELLS {
         let cell = Cell::resolve(name).expect("built-in cell");

@@ -11,6 +11,7 @@ use crate::trajectory::{
     plan_grasp, plan_review_circle, tcp_T_cam_from_flange, AfterLift, CartesianLimits, GraspPlan,
     PlanSettings, ReviewArc, ReviewPlan,
 };
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Planner settings from the cell's `[motion]` section (everything else at its defaults).
 pub fn plan_settings(cell: &Cell) -> Result<PlanSettings, CellError> {
@@ -57,9 +58,12 @@ pub struct RejectedCandidate {
 
 #[derive(Debug, Clone)]
 pub enum PickMotion {
-    /// `candidate` indexes `grasps.candidates`.
+    /// `candidate` indexes `grasps.candidates`; `base_T_grasp` is the pose actually planned,
+    /// the candidate's own (`variant` "as_detected") or its 180° flip about the approach axis.
     Grasp {
         candidate: usize,
+        variant: &'static str,
+        base_T_grasp: crate::spatial::Pose,
         plan: Box<GraspPlan>,
     },
     Review {
@@ -166,33 +170,48 @@ pub fn plan_pick(
 
     let mut tried = Vec::new();
     let mut last_failure = None;
+    // A parallel-jaw grasp turned 180° about its approach axis is the same grasp for the
+    // fingers but may be far easier for the wrist (the last joint unwinds), so it is the next
+    // thing to try before moving to the next candidate.
+    let parallel = matches!(cell.config.tool.gripper, super::Gripper::ParallelJaw { .. });
+    let flip = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
     for (i, c) in grasps.candidates.iter().enumerate() {
-        let plan = plan_grasp(&cell.robot, q0, &c.base_T_grasp, &after, settings)
-            .map_err(|e| build(vec![e.to_string()]))?;
-        let reason = if plan.is_ok() {
-            let check = check_motion(cell, scene, &plan.result.samples, Some(&c.base_T_grasp))?;
-            if check.clear {
-                return Ok(PickPlan {
-                    motion: PickMotion::Grasp {
-                        candidate: i,
-                        plan: Box::new(plan),
-                    },
-                    grasps,
-                    tried,
-                    last_failure,
-                    collision: Some(check),
-                });
-            }
-            format!("collision: {}", check.describe())
-        } else {
-            plan.result.status.describe()
-        };
-        tried.push(RejectedCandidate {
-            object_id: c.object_id,
-            grasp: c.grasp_name.clone(),
-            reason,
-        });
-        last_failure = Some(Box::new(plan));
+        let mut variants = vec![("as_detected", c.base_T_grasp)];
+        if parallel {
+            let mut flipped = c.base_T_grasp;
+            flipped.rotation = c.base_T_grasp.rotation * flip;
+            variants.push(("flipped_180", flipped));
+        }
+        for (variant, base_T_grasp) in variants {
+            let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
+                .map_err(|e| build(vec![e.to_string()]))?;
+            let reason = if plan.is_ok() {
+                let check = check_motion(cell, scene, &plan.result.samples, Some(&base_T_grasp))?;
+                if check.clear {
+                    return Ok(PickPlan {
+                        motion: PickMotion::Grasp {
+                            candidate: i,
+                            variant,
+                            base_T_grasp,
+                            plan: Box::new(plan),
+                        },
+                        grasps,
+                        tried,
+                        last_failure,
+                        collision: Some(check),
+                    });
+                }
+                format!("collision: {}", check.describe())
+            } else {
+                plan.result.status.describe()
+            };
+            tried.push(RejectedCandidate {
+                object_id: c.object_id,
+                grasp: format!("{} ({variant})", c.grasp_name),
+                reason,
+            });
+            last_failure = Some(Box::new(plan));
+        }
     }
     Ok(PickPlan {
         grasps,

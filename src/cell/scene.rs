@@ -129,7 +129,13 @@ impl MotionCollision {
         }
         for r in &self.runs {
             if let Some(e) = &r.report.first_collision {
-                return format!("collision at t = {:.3} s: {:?}", e.time, e.pair);
+                return format!(
+                    "collision at t = {:.3} s: {} – {} at {:.1} mm",
+                    e.time,
+                    e.pair.a,
+                    e.pair.b,
+                    e.pair.distance * 1e3
+                );
             }
         }
         "clear".into()

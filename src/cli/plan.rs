@@ -73,9 +73,20 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
     let rejected =
         serde_json::to_value(&pick.grasps.rejected).map_err(|e| CliError::Output(e.to_string()))?;
     let (kind, chosen, summary, trajectory) = match &pick.motion {
-        PickMotion::Grasp { candidate, plan } => (
+        PickMotion::Grasp {
+            candidate,
+            variant,
+            base_T_grasp,
+            plan,
+        } => (
             "grasp",
-            candidate_json(&pick.grasps.candidates[*candidate]),
+            {
+                let mut c = candidate_json(&pick.grasps.candidates[*candidate]);
+                c["detected_base_T_grasp"] = c["base_T_grasp"].clone();
+                c["base_T_grasp"] = pose_json(base_T_grasp);
+                c["variant"] = json!(variant);
+                c
+            },
             plan.summary(&cell.robot),
             Some(&plan.result.samples),
         ),
