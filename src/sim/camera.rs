@@ -417,11 +417,11 @@ impl SimCamera {
                 }
                 let pc = to_cam(&pw).coords;
                 let uv = self.color.project(&pc);
-                let in_image = uv.is_some_and(|[u, v]| self.color.contains(u, v));
-                if in_image && self.sees(world, &origin, &pw) {
+                let in_image = uv.filter(|&[u, v]| self.color.contains(u, v));
+                if let Some(uv) = in_image.filter(|_| self.sees(world, &origin, &pw)) {
                     full += 1;
                     seen += 1;
-                    grow(uv.expect("in image"), &mut bbox);
+                    grow(uv, &mut bbox);
                 } else if !self.self_hidden(world, &origin, &pw, index) {
                     full += 1;
                 }
