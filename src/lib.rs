@@ -16,3 +16,4 @@ pub mod perception;
 pub mod sim;
 pub mod spatial;
 pub mod trajectory;
+pub mod viz;

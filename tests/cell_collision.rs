@@ -1,7 +1,7 @@
 //! The seed cells' collision scenes: view poses are clear, and a motion driven through the bin
 //! wall is caught by the same check `pickcell plan` gates on.
 
-use pickcell::cell::{collision_scene, Cell};
+use pickcell::cell::{collision_scene, Cell, CellScene};
 use pickcell::collision::{
     check_trajectory, CollisionData, TrajectoryCheckSettings, TrajectoryStatus,
 };
@@ -11,6 +11,17 @@ const CELLS: [&str; 3] = [
     "panda_auto_parts",
     "denso_vs6556_usb_packs",
 ];
+
+/// The check `pickcell plan` runs away from the grasp: the cell's margins, and only the contacts
+/// its obstacles allow (the robot's base on its table).
+fn scene_settings(scene: &CellScene) -> TrajectoryCheckSettings {
+    TrajectoryCheckSettings {
+        margin: scene.settings.margin,
+        self_collision_margin: scene.settings.self_margin,
+        allowed_contacts: scene.allowed_contacts.clone(),
+        ..TrajectoryCheckSettings::default()
+    }
+}
 
 #[test]
 fn view_poses_of_the_seed_cells_are_collision_free() {
@@ -27,7 +38,7 @@ fn view_poses_of_the_seed_cells_are_collision_free() {
                 &cell.world_T_base,
                 &samples,
                 &[&scene.obstacles],
-                &TrajectoryCheckSettings::default(),
+                &scene_settings(&scene),
             )
             .unwrap();
             assert_eq!(
@@ -71,7 +82,7 @@ fn a_tool_driven_into_the_bin_floor_is_caught() {
             &cell.world_T_base,
             &samples,
             &[&scene.obstacles],
-            &TrajectoryCheckSettings::default(),
+            &scene_settings(&scene),
         )
         .unwrap();
         assert_eq!(r.status, TrajectoryStatus::Collision, "{name}");

@@ -69,6 +69,99 @@ pub struct CameraConfig {
     pub max_depth: f64,
     pub mount: CameraMount,
     pub depth: Option<DepthCameraConfig>,
+    /// Size [x, y, z] (m, optical frame) of the housing box behind the lens. An eye-in-hand
+    /// camera defaults to [`DEFAULT_CAMERA_BODY_SIZE`]; a fixed camera is an obstacle only when
+    /// given.
+    pub body_size: Option<[f64; 3]>,
+}
+
+/// Housing of a RealSense D435 (90 × 25 × 25 mm), the default eye-in-hand camera body.
+pub const DEFAULT_CAMERA_BODY_SIZE: [f64; 3] = [0.090, 0.025, 0.025];
+
+/// A static obstacle of the cell besides the bin (a table, a camera mount), in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstacleConfig {
+    pub name: String,
+    pub world_T_obstacle: Pose,
+    /// Box, cylinder, capsule or sphere (conventions of [`ShapeGeometry`]).
+    pub shape: ShapeGeometry,
+    /// Robot bodies that may touch it (e.g. the base link on its mounting table).
+    pub allowed_contacts: Vec<String>,
+}
+
+/// Collision margins and the grasp-alternative search (`[collision]`; every key has a default).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollisionConfig {
+    /// Arm links, camera and tool against the bin walls and obstacles, along the whole motion
+    /// and at the grasp pose (m).
+    pub margin: f64,
+    /// Between non-adjacent arm bodies (m).
+    pub self_margin: f64,
+    /// The tool against the bin floor near the grasp, where the object lies (m).
+    pub floor_contact_margin: f64,
+    /// The tool and camera against neighbouring objects' estimated shapes (m).
+    pub neighbour_margin: f64,
+    /// Largest tilt of the approach direction away from the nearest obstacle (rad).
+    pub max_tilt: f64,
+    /// Step of the tilts (rad).
+    pub tilt_step: f64,
+    /// Step of the rotations about an axisymmetric object's axis (rad).
+    pub axial_step: f64,
+    /// Motions planned per object, over the alternatives whose grasp pose is clear.
+    pub max_motion_plans: u32,
+}
+
+impl Default for CollisionConfig {
+    fn default() -> Self {
+        CollisionConfig {
+            margin: 0.005,
+            self_margin: 0.002,
+            floor_contact_margin: 0.0005,
+            neighbour_margin: 0.002,
+            max_tilt: 30f64.to_radians(),
+            tilt_step: 5f64.to_radians(),
+            axial_step: 15f64.to_radians(),
+            max_motion_plans: 6,
+        }
+    }
+}
+
+impl CollisionConfig {
+    pub fn problems(&self, what: &str) -> Vec<String> {
+        let mut p = Vec::new();
+        for (n, v) in [
+            ("margin", self.margin),
+            ("self_margin", self.self_margin),
+            ("floor_contact_margin", self.floor_contact_margin),
+            ("neighbour_margin", self.neighbour_margin),
+            ("tilt_step", self.tilt_step),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                p.push(format!("{what}.{n}: must be positive, got {v}"));
+            }
+        }
+        let half_pi = std::f64::consts::FRAC_PI_2;
+        if !(self.max_tilt.is_finite() && (0.0..half_pi).contains(&self.max_tilt)) {
+            p.push(format!(
+                "{what}.max_tilt: must be in [0, pi/2) rad, got {}",
+                self.max_tilt
+            ));
+        }
+        if !(self.axial_step.is_finite()
+            && self.axial_step > 0.0
+            && self.axial_step <= std::f64::consts::PI)
+        {
+            p.push(format!(
+                "{what}.axial_step: must be in (0, pi] rad, got {}",
+                self.axial_step
+            ));
+        }
+        if self.max_motion_plans == 0 {
+            p.push(format!("{what}.max_motion_plans: must be at least 1"));
+        }
+        p
+    }
 }
 
 /// An open box. `world_T_bin` is the centre of the inner floor surface, z up out of the bin;
@@ -190,6 +283,9 @@ pub struct CellConfig {
     pub object: ObjectModel,
     pub perception: PerceptionConfig,
     pub review: ReviewSettings,
+    /// Static obstacles besides the bin (`[[obstacles]]`).
+    pub obstacles: Vec<ObstacleConfig>,
+    pub collision: CollisionConfig,
 }
 
 /// Reads one table, remembering which keys were used so the rest can be reported as unknown.
@@ -594,6 +690,44 @@ impl CellConfig {
         p.extend(pc.axisymmetric.problems("perception.axisymmetric"));
         p.extend(pc.planar.problems("perception.planar"));
         p.extend(self.review.problems("review"));
+        if let Some(size) = self.camera.body_size {
+            if !size.iter().all(|v| v.is_finite() && *v > 0.0) {
+                p.push(format!(
+                    "camera.body_size: sizes must be positive, got {size:?}"
+                ));
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let what = format!("obstacles[{i}]");
+            if o.name.trim().is_empty() {
+                p.push(format!("{what}.name: must not be empty"));
+            } else if o.name.starts_with("bin.") || o.name == "camera.body" {
+                p.push(format!(
+                    "{what}.name: '{}' is reserved for the bin's parts and the camera body",
+                    o.name
+                ));
+            }
+            if self.obstacles[..i].iter().any(|x| x.name == o.name) {
+                p.push(format!("{what}.name: duplicate obstacle name '{}'", o.name));
+            }
+            let dims: Vec<(&str, f64)> = match &o.shape {
+                ShapeGeometry::Box { size } => {
+                    vec![("size[0]", size[0]), ("size[1]", size[1]), ("size[2]", size[2])]
+                }
+                ShapeGeometry::Cylinder { radius, length }
+                | ShapeGeometry::Capsule { radius, length } => {
+                    vec![("radius", *radius), ("length", *length)]
+                }
+                ShapeGeometry::Sphere { radius } => vec![("radius", *radius)],
+                ShapeGeometry::Mesh { .. } => vec![],
+            };
+            for (n, v) in dims {
+                if !(v.is_finite() && v > 0.0) {
+                    p.push(format!("{what}.{n}: must be positive, got {v}"));
+                }
+            }
+        }
+        p.extend(self.collision.problems("collision"));
         p
     }
 }
@@ -681,6 +815,7 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
         let cy: Option<f64> = s.req(p, "cy");
         let min_depth: f64 = s.opt(p, "min_depth").unwrap_or(0.0);
         let max_depth: f64 = s.opt(p, "max_depth").unwrap_or(10.0);
+        let body_size: Option<[f64; 3]> = s.opt(p, "body_size");
         let in_hand = s.pose(p, "flange_T_cam", false);
         let fixed = s.pose(p, "base_T_cam", false);
         let mount = match (
@@ -747,6 +882,7 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
                 max_depth,
                 mount,
                 depth,
+                body_size: body_size.or(in_hand.map(|_| DEFAULT_CAMERA_BODY_SIZE)),
             });
         }
     }
@@ -879,6 +1015,29 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
 
     // [review]
     let review: ReviewSettings = settings(p, &mut top, "review");
+
+    // [[obstacles]]
+    let mut obstacles = Vec::new();
+    let mut obstacles_ok = true;
+    for mut o in top.tables(p, "obstacles") {
+        let name: Option<String> = o.req(p, "name");
+        let pose = o.pose(p, "world_T_obstacle", true);
+        let allowed_contacts: Vec<String> = o.opt(p, "allowed_contacts").unwrap_or_default();
+        let shape = shape_keys(&mut o, &["name", "world_T_obstacle", "allowed_contacts"], p);
+        o.finish(p);
+        match (name, pose, shape) {
+            (Some(name), Some(world_T_obstacle), Some(shape)) => obstacles.push(ObstacleConfig {
+                name,
+                world_T_obstacle,
+                shape,
+                allowed_contacts,
+            }),
+            _ => obstacles_ok = false,
+        }
+    }
+
+    // [collision]
+    let collision: CollisionConfig = settings(p, &mut top, "collision");
     top.finish(p);
 
     Some(CellConfig {
@@ -895,7 +1054,37 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
         object: object?,
         perception,
         review,
+        obstacles: if obstacles_ok {
+            obstacles
+        } else {
+            return None;
+        },
+        collision,
     })
+}
+
+/// The geometry keys of a shape table (`type` and its dimensions), read together as one tagged
+/// table; `other` are the table's other keys.
+fn shape_keys(s: &mut Section, other: &[&str], p: &mut Vec<String>) -> Option<ShapeGeometry> {
+    let mut geo = Table::new();
+    for (k, v) in s.table {
+        if !other.contains(&k.as_str()) {
+            geo.insert(k.clone(), v.clone());
+            s.used.insert(k.clone());
+        }
+    }
+    match Value::Table(geo).try_into::<ShapeToml>() {
+        Ok(g) => Some(match g {
+            ShapeToml::Box { size } => ShapeGeometry::Box { size },
+            ShapeToml::Cylinder { radius, length } => ShapeGeometry::Cylinder { radius, length },
+            ShapeToml::Capsule { radius, length } => ShapeGeometry::Capsule { radius, length },
+            ShapeToml::Sphere { radius } => ShapeGeometry::Sphere { radius },
+        }),
+        Err(e) => {
+            p.push(format!("{}: {}", s.path, one_line(e)));
+            None
+        }
+    }
 }
 
 fn parse_object(mut s: Section, p: &mut Vec<String>) -> Option<ObjectModel> {

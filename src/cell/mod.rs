@@ -2,13 +2,19 @@
 //! the compiled robot with the tool applied, the perception setup, and the view
 //! configurations, ready for the planner and the controller.
 
+pub mod calibration_plan;
 pub mod config;
+pub mod controller;
 pub mod pick;
 pub mod scene;
 
 pub use config::{
     BinConfig, CameraConfig, CellConfig, ConfigProblems, Gripper, MotionConfig, RobotSpec,
     SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
+};
+pub use controller::{
+    run_controller, Attempt, CellIo, ControllerError, ControllerSettings, Event, Execution,
+    GripSensor, IoError, Perception, PickOutcome, RunReport, StopReason,
 };
 pub use pick::{plan_pick, plan_settings, PickMotion, PickPlan, RejectedCandidate};
 pub use scene::{check_motion, collision_scene, CellScene, MotionCollision};

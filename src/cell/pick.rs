@@ -1,17 +1,30 @@
-//! One pick, planned: perception → ranked grasps → the first candidate whose motion plans
-//! cleanly (or the re-view circle). The same call serves `pickcell plan` and the simulated cell.
+//! One pick, planned: perception → ranked grasps → for each candidate object in rank order, its
+//! grasp and the alternatives of `collision::alternatives` (other grasp frames, rotations about
+//! the symmetry axis, the 180° flip, tilts away from the nearest wall), each checked cheaply at
+//! the grasp pose first (open tool and camera against the bin, the obstacles and the neighbouring
+//! objects), then planned and checked along the whole motion; the first that plans cleanly is
+//! chosen (or the re-view circle). The same call serves `pickcell plan` and the simulated cell.
 
-use super::scene::{check_motion, CellScene, MotionCollision};
+use super::scene::{
+    check_grasp_motion, check_motion, clearance_groups, neighbour_shapes, CellScene, GroupSets,
+    MotionCollision,
+};
 use super::{Cell, CellError};
+use crate::collision::{
+    rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings, AlternativesReport,
+    ApproachLimit, GraspOption, GraspSymmetry,
+};
 use crate::perception::CameraMount;
 use crate::perception::{
-    estimate_grasps, Capture, DepthImage, GraspReport, PerceptionInput, PinholeCamera,
+    estimate_grasps, Capture, DepthImage, GraspCandidate, GraspReport, PerceptionInput,
+    PinholeCamera, Symmetry,
 };
+use crate::spatial::Pose;
 use crate::trajectory::{
     plan_grasp, plan_review_circle, tcp_T_cam_from_flange, AfterLift, CartesianLimits, GraspPlan,
     PlanSettings, ReviewArc, ReviewPlan,
 };
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 /// Planner settings from the cell's `[motion]` section (everything else at its defaults).
 pub fn plan_settings(cell: &Cell) -> Result<PlanSettings, CellError> {
@@ -48,22 +61,50 @@ pub fn plan_settings(cell: &Cell) -> Result<PlanSettings, CellError> {
     })
 }
 
-/// A candidate the planner tried and did not use.
+/// An option the planner tried and did not use.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RejectedCandidate {
     pub object_id: u64,
+    /// The grasp frame and the alternative, e.g. "pin_left (tilted 10° away from bin.wall_x_plus)".
     pub grasp: String,
+    /// `as_detected`, `other_grasp`, `axial_rotation`, `flipped_180`, `tilted` (see
+    /// [`AlternativeKind::variant`]), `review_circle`, or `alternatives` for the summary of
+    /// options left unplanned.
+    pub variant: &'static str,
+    /// Where it failed: `grasp_pose` (the pose check before planning), `motion` (planning or
+    /// tracking), `collision` (the planned motion), `not_planned` (the per-object limit of
+    /// motion plans was reached).
+    pub stage: &'static str,
     pub reason: String,
+}
+
+/// The alternatives searched for one candidate object.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ObjectAlternatives {
+    pub object_id: u64,
+    /// The grasp frame perception chose.
+    pub grasp: String,
+    /// Every pose checked, in order of cost (`chosen` there is the first clear pose), and what
+    /// was not generated.
+    #[serde(flatten)]
+    pub report: AlternativesReport,
+    /// Index into `tried` of the alternative whose motion was chosen.
+    pub used: Option<usize>,
+    /// Motions planned for this object.
+    pub motion_plans: usize,
+    /// The neighbouring objects' shapes the poses were checked against.
+    pub neighbours: Vec<String>,
 }
 
 #[derive(Debug, Clone)]
 pub enum PickMotion {
-    /// `candidate` indexes `grasps.candidates`; `base_T_grasp` is the pose actually planned,
-    /// the candidate's own (`variant` "as_detected") or its 180° flip about the approach axis.
+    /// `candidate` indexes `grasps.candidates`; `base_T_grasp` is the pose actually planned:
+    /// the candidate's own or one of its alternatives (`alternative`, `variant` its short name).
     Grasp {
         candidate: usize,
         variant: &'static str,
-        base_T_grasp: crate::spatial::Pose,
+        alternative: AlternativeKind,
+        base_T_grasp: Pose,
         plan: Box<GraspPlan>,
     },
     Review {
@@ -77,8 +118,10 @@ pub enum PickMotion {
 pub struct PickPlan {
     pub grasps: GraspReport,
     pub motion: PickMotion,
-    /// Candidates whose motion failed, in the order tried.
+    /// Options that failed, in the order tried.
     pub tried: Vec<RejectedCandidate>,
+    /// The alternative search of every candidate object tried, in rank order.
+    pub alternatives: Vec<ObjectAlternatives>,
     /// The last failed motion plan, kept so a caller can report why nothing planned.
     pub last_failure: Option<Box<GraspPlan>>,
     /// Collision check of the chosen motion (clear whenever a motion was chosen).
@@ -91,10 +134,51 @@ impl PickPlan {
     }
 }
 
+/// The model's other grasp frames on the candidate's object (world frame), those approachable
+/// within the perception's `max_approach_tilt`, nearest the camera first (perception's own
+/// choice among grasps); the others are returned as notes.
+fn other_grasps(
+    cell: &Cell,
+    grasps: &GraspReport,
+    c: &GraspCandidate,
+) -> (Vec<GraspOption>, Vec<String>) {
+    let model = &cell.config.object;
+    let down = -cell.up_base();
+    let max_tilt = cell.perception.filters.max_approach_tilt;
+    let cam = grasps.base_T_cam.translation.vector;
+    let mut options: Vec<(f64, GraspOption)> = Vec::new();
+    let mut notes = Vec::new();
+    for (g, frame) in model.grasps.iter().enumerate() {
+        if g == c.grasp_index {
+            continue;
+        }
+        let base_T_grasp = c.base_T_object * frame.object_T_grasp;
+        let tilt = (base_T_grasp.rotation * Vector3::z()).angle(&down);
+        if tilt > max_tilt {
+            notes.push(format!(
+                "other grasp '{}': approaches {:.1}° from straight down, over perception.max_approach_tilt ({:.1}°)",
+                frame.name,
+                tilt.to_degrees(),
+                max_tilt.to_degrees()
+            ));
+            continue;
+        }
+        options.push((
+            (base_T_grasp.translation.vector - cam).norm(),
+            GraspOption {
+                name: frame.name.clone(),
+                world_T_grasp: cell.world_T_base * base_T_grasp,
+            },
+        ));
+    }
+    options.sort_by(|a, b| a.0.total_cmp(&b.0));
+    (options.into_iter().map(|(_, o)| o).collect(), notes)
+}
+
 /// Runs grasp estimation on one capture and plans the motion from `q0`: the re-view circle when
-/// perception asks for it, otherwise the best-ranked candidate whose plan succeeds and is clear
-/// of collisions, returning to the cell's first view pose after the lift. A motion that collides
-/// is never chosen.
+/// perception asks for it, otherwise, candidate by candidate in rank order, the grasp and its
+/// alternatives (see the module docs) until one plans and is clear of collisions; the motion
+/// returns to the cell's first view pose after the lift. A motion that collides is never chosen.
 pub fn plan_pick(
     cell: &Cell,
     scene: &CellScene,
@@ -136,12 +220,15 @@ pub fn plan_pick(
             .map_err(|e| build(vec![e.to_string()]))?;
         let mut tried = Vec::new();
         let mut collision = None;
+        let rejected = |stage: &'static str, reason: String| RejectedCandidate {
+            object_id: review.object_id,
+            grasp: "review_circle".into(),
+            variant: "review_circle",
+            stage,
+            reason,
+        };
         let motion = if !plan.is_ok() {
-            tried.push(RejectedCandidate {
-                object_id: review.object_id,
-                grasp: "review_circle".into(),
-                reason: plan.result.status.describe(),
-            });
+            tried.push(rejected("motion", plan.result.status.describe()));
             PickMotion::None
         } else {
             let check = check_motion(cell, scene, &plan.result.samples, None)?;
@@ -151,11 +238,7 @@ pub fn plan_pick(
                     plan: Box::new(plan),
                 }
             } else {
-                tried.push(RejectedCandidate {
-                    object_id: review.object_id,
-                    grasp: "review_circle".into(),
-                    reason: check.describe(),
-                });
+                tried.push(rejected("collision", check.describe()));
                 PickMotion::None
             }
         };
@@ -163,60 +246,141 @@ pub fn plan_pick(
             grasps,
             motion,
             tried,
+            alternatives: Vec::new(),
             last_failure: None,
             collision,
         });
     }
 
+    let cfg = &scene.settings;
+    let alt_settings = AlternativeSettings {
+        margin: cfg.margin,
+        axial_step: cfg.axial_step,
+        tilt_step: cfg.tilt_step,
+        max_tilt: cfg.max_tilt,
+        // Every alternative's pose is checked (they are cheap); motions are planned for the
+        // clear ones in order until one succeeds.
+        stop_at_first_clear: false,
+        // A parallel-jaw grasp turned 180° about its approach axis is the same grasp for the
+        // fingers but may be far easier for the wrist (the last joint unwinds), so every
+        // alternative is followed by its flip.
+        flip_each: true,
+        approach_limit: Some(ApproachLimit {
+            down: -Vector3::z(),
+            max_angle: cell.perception.filters.max_approach_tilt,
+        }),
+    };
+    let collision_err =
+        |e: crate::collision::CollisionError| build(vec![format!("grasp alternatives: {e}")]);
+    let parallel = scene.tool.is_parallel_gripper();
+    let base_T_world = cell.base_T_world();
     let mut tried = Vec::new();
+    let mut alternatives = Vec::new();
     let mut last_failure = None;
-    // A parallel-jaw grasp turned 180° about its approach axis is the same grasp for the
-    // fingers but may be far easier for the wrist (the last joint unwinds), so it is the next
-    // thing to try before moving to the next candidate.
-    let parallel = matches!(cell.config.tool.gripper, super::Gripper::ParallelJaw { .. });
-    let flip = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
     for (i, c) in grasps.candidates.iter().enumerate() {
-        let mut variants = vec![("as_detected", c.base_T_grasp)];
-        if parallel {
-            let mut flipped = c.base_T_grasp;
-            flipped.rotation = c.base_T_grasp.rotation * flip;
-            variants.push(("flipped_180", flipped));
-        }
-        for (variant, base_T_grasp) in variants {
+        let neighbours = neighbour_shapes(cell, &grasps, c.object_id)?;
+        let sets = GroupSets::new(scene, &neighbours);
+        let groups = clearance_groups(scene, &neighbours, &sets);
+        let (others, notes) = other_grasps(cell, &grasps, c);
+        let world_T_object = cell.world_T_base * c.base_T_object;
+        let symmetry = match cell.config.object.symmetry {
+            Symmetry::Axisymmetric { axis } => GraspSymmetry::Axial {
+                point: world_T_object.translation.vector,
+                axis: world_T_object.rotation * axis.into_inner(),
+            },
+            _ => GraspSymmetry::None,
+        };
+        let mut report = rank_grasp_alternatives_grouped(
+            &(cell.world_T_base * c.base_T_grasp),
+            &others,
+            &symmetry,
+            &groups,
+            parallel,
+            &alt_settings,
+        )
+        .map_err(collision_err)?;
+        report.skipped.extend(notes);
+        let mut entry = ObjectAlternatives {
+            object_id: c.object_id,
+            grasp: c.grasp_name.clone(),
+            report,
+            used: None,
+            motion_plans: 0,
+            neighbours: neighbours.names().iter().map(|s| s.to_string()).collect(),
+        };
+        let mut not_planned = 0;
+        for (k, t) in entry.report.tried.iter().enumerate() {
+            let frame = match &t.kind {
+                AlternativeKind::OtherGrasp { name, .. } => name.as_str(),
+                _ => c.grasp_name.as_str(),
+            };
+            let reject = |stage: &'static str, reason: String| RejectedCandidate {
+                object_id: c.object_id,
+                grasp: format!("{frame} ({})", t.kind.describe()),
+                variant: t.kind.variant(),
+                stage,
+                reason,
+            };
+            if !t.clear {
+                let why = t.rejection.clone().unwrap_or_else(|| "collides".into());
+                tried.push(reject("grasp_pose", format!("grasp pose: {why}")));
+                continue;
+            }
+            if entry.motion_plans >= cfg.max_motion_plans as usize {
+                not_planned += 1;
+                continue;
+            }
+            entry.motion_plans += 1;
+            let base_T_grasp = base_T_world * t.world_T_grasp;
             let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
                 .map_err(|e| build(vec![e.to_string()]))?;
-            let reason = if plan.is_ok() {
-                let check = check_motion(cell, scene, &plan.result.samples, Some(&base_T_grasp))?;
+            let (stage, reason) = if plan.is_ok() {
+                let check = check_grasp_motion(cell, scene, &plan, &neighbours)?;
                 if check.clear {
+                    let kind = t.kind.clone();
+                    entry.used = Some(k);
+                    alternatives.push(entry);
                     return Ok(PickPlan {
                         motion: PickMotion::Grasp {
                             candidate: i,
-                            variant,
+                            variant: kind.variant(),
+                            alternative: kind,
                             base_T_grasp,
                             plan: Box::new(plan),
                         },
                         grasps,
                         tried,
+                        alternatives,
                         last_failure,
                         collision: Some(check),
                     });
                 }
-                format!("collision: {}", check.describe())
+                ("collision", format!("collision: {}", check.describe()))
             } else {
-                plan.result.status.describe()
+                ("motion", plan.result.status.describe())
             };
-            tried.push(RejectedCandidate {
-                object_id: c.object_id,
-                grasp: format!("{} ({variant})", c.grasp_name),
-                reason,
-            });
+            tried.push(reject(stage, reason));
             last_failure = Some(Box::new(plan));
         }
+        if not_planned > 0 {
+            tried.push(RejectedCandidate {
+                object_id: c.object_id,
+                grasp: c.grasp_name.clone(),
+                variant: "alternatives",
+                stage: "not_planned",
+                reason: format!(
+                    "{not_planned} more alternative(s) with a clear grasp pose not planned: collision.max_motion_plans = {} reached",
+                    cfg.max_motion_plans
+                ),
+            });
+        }
+        alternatives.push(entry);
     }
     Ok(PickPlan {
         grasps,
         motion: PickMotion::None,
         tried,
+        alternatives,
         last_failure,
         collision: None,
     })

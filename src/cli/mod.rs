@@ -7,6 +7,7 @@ mod check_motion;
 mod kin;
 mod perception;
 mod plan;
+mod sim;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -57,6 +58,8 @@ pub enum Command {
     Plan(plan::PlanArgs),
     /// Collision check of an existing trajectory.csv against the cell; exit 1 on a collision.
     CheckMotion(check_motion::CheckMotionArgs),
+    /// Closed-loop picking episodes against the simulated cell; writes report.json.
+    Sim(sim::SimArgs),
     /// Hand-eye calibration.
     Calibrate {
         #[command(subcommand)]
@@ -91,6 +94,7 @@ pub fn run() -> ExitCode {
         Command::Grasps(a) => perception::grasps(&a),
         Command::Plan(a) => plan::plan(&a),
         Command::CheckMotion(a) => check_motion::check_motion_cmd(&a),
+        Command::Sim(a) => sim::sim(&a),
         Command::Calibrate { command } => calibrate::run(&command),
     };
     match result {

@@ -3,11 +3,15 @@
 use super::args::parse_floats;
 use super::perception::{candidate_json, load_cell, load_perception, pose_json};
 use super::{emit, CliError, Outcome};
-use crate::cell::{collision_scene, plan_pick, plan_settings, PickMotion};
+use crate::cell::{collision_scene, plan_pick, plan_settings, Cell, PickMotion, PickPlan};
+use crate::perception::{DepthImage, PerceptionInput, PinholeCamera};
 use crate::trajectory::write_trajectory_csv_file;
+use crate::viz::{
+    plan_plots, replay_scene, write_replay_rrd, CaptureInput, VizError, PLAN_PLOT_FILES,
+};
 use clap::Args;
 use serde_json::{json, Value};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
@@ -20,12 +24,28 @@ pub struct PlanArgs {
     /// Start configuration (default: the cell's first view configuration).
     #[arg(long)]
     pub q0: Option<String>,
-    /// Output directory for plan.json and trajectory.csv (created if missing).
+    /// Output directory for plan.json, trajectory.csv and the plots (created if missing).
     #[arg(long)]
     pub out: PathBuf,
+    /// Do not write the plots (joints.svg, tcp.svg, tracking.svg).
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Also write a 3D replay of the plan for the Rerun viewer (`rerun FILE`); needs a build
+    /// with `--features rerun`.
+    #[arg(long, value_name = "FILE")]
+    pub rrd: Option<PathBuf>,
 }
 
+/// Frame rate of the replay (Hz): smooth to watch, small to store.
+const REPLAY_RATE_HZ: f64 = 30.0;
+
 pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
+    if a.rrd.is_some() && !cfg!(feature = "rerun") {
+        return Err(CliError::BadInput(format!(
+            "--rrd: {}",
+            VizError::RerunNotBuilt
+        )));
+    }
     let cell = load_cell(&a.cell)?;
     let (input, depth) = load_perception(&cell, &a.perception)?;
     let q0 = match &a.q0 {
@@ -76,6 +96,7 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         PickMotion::Grasp {
             candidate,
             variant,
+            alternative,
             base_T_grasp,
             plan,
         } => (
@@ -85,6 +106,7 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
                 c["detected_base_T_grasp"] = c["base_T_grasp"].clone();
                 c["base_T_grasp"] = pose_json(base_T_grasp);
                 c["variant"] = json!(variant);
+                c["alternative"] = json!(alternative);
                 c
             },
             plan.summary(&cell.robot),
@@ -113,7 +135,11 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
                     "rejected": rejected, "q0": q0,
                 });
                 write_json(&a.out.join("plan.json"), &doc)?;
-                emit(&json!({"status": "nothing_to_grasp", "out": a.out}))?;
+                remove_stale_plots(&a.out, &[])?;
+                let rrd = write_replay(a, &cell, &pick, &input, depth.as_ref(), &q0)?;
+                emit(
+                    &json!({"status": "nothing_to_grasp", "out": a.out, "plots": [], "rrd": rrd}),
+                )?;
                 eprintln!(
                     "plan: nothing to grasp ({} objects rejected)",
                     pick.grasps.rejected.len()
@@ -129,7 +155,7 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         "chosen": chosen,
         "q0": q0,
         "plan": summary,
-        "collision": pick.collision,
+        "collision": collision_json(&pick)?,
         "tried": pick.tried,
         "rejected": rejected,
         "warnings": pick.grasps.warnings,
@@ -145,6 +171,18 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
             source,
         })?;
     }
+    let plots = if a.no_plots {
+        Vec::new()
+    } else {
+        match plan_plots(&cell, &pick) {
+            Some(p) => p
+                .write(&a.out)
+                .map_err(|e| CliError::Output(e.to_string()))?,
+            None => Vec::new(),
+        }
+    };
+    remove_stale_plots(&a.out, &plots)?;
+    let rrd = write_replay(a, &cell, &pick, &input, depth.as_ref(), &q0)?;
     let ok = pick.ok();
     emit(&json!({
         "status": if ok { "ok" } else { "failed" },
@@ -157,6 +195,8 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         "max_orientation_error_rad": summary.tracking.max_orientation_error,
         "min_manipulability": summary.tracking.min_manipulability,
         "out": a.out,
+        "plots": plots,
+        "rrd": rrd,
     }))?;
     eprintln!(
         "plan: {kind}, {}, {:.2} s of motion, {} candidate(s) tried before it; wrote {}",
@@ -168,10 +208,62 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
     Ok(if ok { Outcome::Ok } else { Outcome::Failed })
 }
 
+/// Plot files of an earlier run that this run did not write must not pass for its own.
+fn remove_stale_plots(dir: &Path, written: &[PathBuf]) -> Result<(), CliError> {
+    for name in PLAN_PLOT_FILES {
+        let p = dir.join(name);
+        if !written.contains(&p) && p.exists() {
+            std::fs::remove_file(&p).map_err(|source| CliError::Io {
+                path: p.display().to_string(),
+                source,
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// The replay, when `--rrd` asks for it; returns the path written.
+fn write_replay(
+    a: &PlanArgs,
+    cell: &Cell,
+    pick: &PickPlan,
+    input: &PerceptionInput,
+    depth: Option<&(DepthImage, PinholeCamera)>,
+    q0: &[f64],
+) -> Result<Option<PathBuf>, CliError> {
+    let Some(path) = &a.rrd else {
+        return Ok(None);
+    };
+    let capture = CaptureInput {
+        input,
+        depth: depth.map(|(i, c)| (i, *c)),
+    };
+    let scene = replay_scene(cell, pick, Some(capture), q0, REPLAY_RATE_HZ)
+        .map_err(|e| CliError::Output(e.to_string()))?;
+    for w in &scene.warnings {
+        eprintln!("replay: {w}");
+    }
+    write_replay_rrd(path, &scene).map_err(|e| CliError::Output(e.to_string()))?;
+    Ok(Some(path.clone()))
+}
+
 fn write_json(path: &std::path::Path, v: &Value) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(v).map_err(|e| CliError::Output(e.to_string()))?;
     std::fs::write(path, text + "\n").map_err(|source| CliError::Io {
         path: path.display().to_string(),
         source,
     })
+}
+
+/// plan.json's `collision`: the chosen motion's check (`clear`, `min_distance`, `closest`, the
+/// per-run, grasp-pose and sweep reports; `clear` false when nothing planned) and the
+/// alternatives searched for every candidate object tried.
+fn collision_json(pick: &PickPlan) -> Result<Value, CliError> {
+    let mut v = match &pick.collision {
+        Some(c) => serde_json::to_value(c).map_err(|e| CliError::Output(e.to_string()))?,
+        None => json!({ "clear": false }),
+    };
+    v["alternatives"] =
+        serde_json::to_value(&pick.alternatives).map_err(|e| CliError::Output(e.to_string()))?;
+    Ok(v)
 }

@@ -5,11 +5,14 @@
 //! 4. tilts of the approach direction away from the nearest wall (rotation about the grasp
 //!    point, palm away from the wall), in steps up to a maximum angle.
 //!
-//! Each candidate gets a [`DistanceReport`] from [`check_tool_pose`]; the first clear one is
-//! chosen. When none is clear the caller moves on to the next-ranked object.
+//! Each candidate gets a [`DistanceReport`] from [`check_tool_pose_grouped`] (one margin per
+//! family of pairs, e.g. a small one against the floor the object lies on); the first clear one
+//! is chosen. When none is clear the caller moves on to the next-ranked object. Alternatives
+//! whose approach leans further from straight down than [`ApproachLimit`] allows are not
+//! checked but listed in `skipped`.
 
 use super::narrow::{nvec, pvec, V3};
-use super::pose_check::{check_tool_pose, flatten, PoseCheckSettings};
+use super::pose_check::{check_tool_pose_grouped, flatten, ClearanceGroup};
 use super::scene::ObstacleSet;
 use super::shapes::{check_pose_finite, ToolShapes};
 use super::{check_margin, problems_to_result, CollisionError, DistanceReport};
@@ -29,9 +32,26 @@ pub enum GraspSymmetry {
     },
 }
 
+/// Another grasp frame of the same object, posed in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraspOption {
+    pub name: String,
+    pub world_T_grasp: Pose,
+}
+
+/// Approach directions (grasp z) allowed for an alternative: at most `max_angle` from `down`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ApproachLimit {
+    /// Straight down in the world (unit or not).
+    pub down: Vector3<f64>,
+    /// rad, in [0, pi].
+    pub max_angle: f64,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct AlternativeSettings {
-    /// Safety margin of every pose check (m).
+    /// Safety margin of every pose check of [`rank_grasp_alternatives`] (m); the grouped form
+    /// takes one margin per group instead.
     pub margin: f64,
     /// Step of the rotations about the symmetry axis (rad).
     pub axial_step: f64,
@@ -41,6 +61,12 @@ pub struct AlternativeSettings {
     pub max_tilt: f64,
     /// Stop at the first clear alternative (otherwise all are tried and reported).
     pub stop_at_first_clear: bool,
+    /// For a parallel gripper, follow every alternative by its own 180° flip (the same finger
+    /// placement, often a much easier wrist), instead of flipping only the base grasp.
+    pub flip_each: bool,
+    /// Alternatives leaning further from straight down are skipped (the base grasp is always
+    /// checked).
+    pub approach_limit: Option<ApproachLimit>,
 }
 
 impl Default for AlternativeSettings {
@@ -51,6 +77,8 @@ impl Default for AlternativeSettings {
             tilt_step: 5f64.to_radians(),
             max_tilt: 30f64.to_radians(),
             stop_at_first_clear: true,
+            flip_each: false,
+            approach_limit: None,
         }
     }
 }
@@ -78,6 +106,21 @@ impl AlternativeSettings {
                 self.max_tilt
             ));
         }
+        if let Some(l) = &self.approach_limit {
+            let ok = l.down.iter().all(|v| v.is_finite()) && l.down.norm() > 1e-9;
+            if !ok {
+                problems.push(format!(
+                    "approach_limit.down must be finite and non-zero (got {:?})",
+                    l.down
+                ));
+            }
+            if !(l.max_angle.is_finite() && (0.0..=pi).contains(&l.max_angle)) {
+                problems.push(format!(
+                    "approach_limit.max_angle must be in [0, pi] (got {})",
+                    l.max_angle
+                ));
+            }
+        }
         problems_to_result(problems)
     }
 }
@@ -86,10 +129,22 @@ impl AlternativeSettings {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum AlternativeKind {
     Base,
-    OtherGrasp { index: usize },
-    AxialRotation { angle: f64 },
+    OtherGrasp {
+        index: usize,
+        name: String,
+    },
+    AxialRotation {
+        angle: f64,
+    },
     Flip,
-    Tilt { angle: f64, away_from: String },
+    /// Another alternative turned 180° about its approach axis (with `flip_each`).
+    Flipped {
+        of: Box<AlternativeKind>,
+    },
+    Tilt {
+        angle: f64,
+        away_from: String,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -115,6 +170,35 @@ pub struct AlternativesReport {
     pub skipped: Vec<String>,
 }
 
+impl AlternativeKind {
+    /// Words for messages: "as detected", "rotated 30° about the object axis", ….
+    pub fn describe(&self) -> String {
+        match self {
+            AlternativeKind::Base => "as detected".into(),
+            AlternativeKind::OtherGrasp { name, .. } => format!("other grasp '{name}'"),
+            AlternativeKind::AxialRotation { angle } => {
+                format!("rotated {:+.0}° about the object axis", angle.to_degrees())
+            }
+            AlternativeKind::Flip => "flipped 180° about the approach axis".into(),
+            AlternativeKind::Flipped { of } => format!("{}, flipped 180°", of.describe()),
+            AlternativeKind::Tilt { angle, away_from } => {
+                format!("tilted {:.0}° away from {away_from}", angle.to_degrees())
+            }
+        }
+    }
+
+    /// A short fixed name: as_detected, other_grasp, axial_rotation, flipped_180, tilted.
+    pub fn variant(&self) -> &'static str {
+        match self {
+            AlternativeKind::Base => "as_detected",
+            AlternativeKind::OtherGrasp { .. } => "other_grasp",
+            AlternativeKind::AxialRotation { .. } => "axial_rotation",
+            AlternativeKind::Flip | AlternativeKind::Flipped { .. } => "flipped_180",
+            AlternativeKind::Tilt { .. } => "tilted",
+        }
+    }
+}
+
 impl AlternativesReport {
     pub fn chosen_pose(&self) -> Option<&Pose> {
         self.chosen.map(|i| &self.tried[i].world_T_grasp)
@@ -123,19 +207,46 @@ impl AlternativesReport {
 
 /// Tries `world_T_grasp`, then its alternatives in order of cost (see the module docs), for the
 /// tool `tool` (build it open; a parallel-gripper tool enables the flip) against `obstacles`
-/// (put neighbouring objects in an [`ObstacleSet`] too).
+/// (put neighbouring objects in an [`ObstacleSet`] too), all with `settings.margin`.
 pub fn rank_grasp_alternatives(
     world_T_grasp: &Pose,
-    other_grasps: &[Pose],
+    other_grasps: &[GraspOption],
     symmetry: &GraspSymmetry,
     tool: &ToolShapes,
     obstacles: &[&ObstacleSet],
     settings: &AlternativeSettings,
 ) -> Result<AlternativesReport, CollisionError> {
+    let groups = [ClearanceGroup {
+        label: "tool",
+        parts: tool,
+        obstacles,
+        margin: settings.margin,
+    }];
+    rank_grasp_alternatives_grouped(
+        world_T_grasp,
+        other_grasps,
+        symmetry,
+        &groups,
+        tool.is_parallel_gripper(),
+        settings,
+    )
+}
+
+/// [`rank_grasp_alternatives`] with one margin per family of pairs (`groups`, e.g. the tool
+/// against the walls, the tool against the floor, a camera housing against everything);
+/// `parallel_gripper` enables the flip. `settings.margin` is not used.
+pub fn rank_grasp_alternatives_grouped(
+    world_T_grasp: &Pose,
+    other_grasps: &[GraspOption],
+    symmetry: &GraspSymmetry,
+    groups: &[ClearanceGroup],
+    parallel_gripper: bool,
+    settings: &AlternativeSettings,
+) -> Result<AlternativesReport, CollisionError> {
     settings.validate()?;
     check_pose_finite("world_T_grasp", world_T_grasp)?;
     for (i, g) in other_grasps.iter().enumerate() {
-        check_pose_finite(&format!("other_grasps[{i}]"), g)?;
+        check_pose_finite(&format!("other_grasps[{i}] '{}'", g.name), &g.world_T_grasp)?;
     }
     let axis = match symmetry {
         GraspSymmetry::None => None,
@@ -152,20 +263,35 @@ pub fn rank_grasp_alternatives(
             Some((*point, axis))
         }
     };
-    let check = PoseCheckSettings {
-        margin: settings.margin,
-    };
     let mut out = AlternativesReport {
         tried: Vec::new(),
         chosen: None,
         skipped: Vec::new(),
     };
+    let limit = settings.approach_limit;
+    let flip_each = settings.flip_each && parallel_gripper;
+    let turn = Pose::from_parts(
+        Translation3::identity(),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+    );
     // Returns true when the search should stop.
-    let try_pose = |out: &mut AlternativesReport,
-                    kind: AlternativeKind,
-                    pose: Pose|
+    let try_one = |out: &mut AlternativesReport,
+                   kind: AlternativeKind,
+                   pose: Pose|
      -> Result<bool, CollisionError> {
-        let report = check_tool_pose(tool, &pose, obstacles, &check)?;
+        if let (Some(l), false) = (limit, kind == AlternativeKind::Base) {
+            let lean = (pose.rotation * Vector3::z()).angle(&l.down);
+            if lean > l.max_angle + 1e-12 {
+                out.skipped.push(format!(
+                    "{}: the approach leans {:.1}° from straight down, over the limit of {:.1}°",
+                    kind.describe(),
+                    lean.to_degrees(),
+                    l.max_angle.to_degrees()
+                ));
+                return Ok(false);
+            }
+        }
+        let report = check_tool_pose_grouped(groups, &pose)?;
         let clear = !report.collides;
         let rejection = (!clear).then(|| rejection_text(&report));
         out.tried.push(TriedAlternative {
@@ -181,12 +307,32 @@ pub fn rank_grasp_alternatives(
         }
         Ok(clear && settings.stop_at_first_clear)
     };
+    let try_pose = |out: &mut AlternativesReport,
+                    kind: AlternativeKind,
+                    pose: Pose|
+     -> Result<bool, CollisionError> {
+        if !flip_each {
+            return try_one(out, kind, pose);
+        }
+        let flipped = if kind == AlternativeKind::Base {
+            AlternativeKind::Flip
+        } else {
+            AlternativeKind::Flipped {
+                of: Box::new(kind.clone()),
+            }
+        };
+        Ok(try_one(out, kind, pose)? || try_one(out, flipped, pose * turn)?)
+    };
 
     if try_pose(&mut out, AlternativeKind::Base, *world_T_grasp)? {
         return Ok(out);
     }
     for (index, g) in other_grasps.iter().enumerate() {
-        if try_pose(&mut out, AlternativeKind::OtherGrasp { index }, *g)? {
+        let kind = AlternativeKind::OtherGrasp {
+            index,
+            name: g.name.clone(),
+        };
+        if try_pose(&mut out, kind, g.world_T_grasp)? {
             return Ok(out);
         }
     }
@@ -208,7 +354,9 @@ pub fn rank_grasp_alternatives(
         out.skipped
             .push("rotation about a symmetry axis: the object has none".into());
     }
-    if tool.is_parallel_gripper() {
+    if flip_each {
+        // Done with each alternative above.
+    } else if parallel_gripper {
         let flip = world_T_grasp
             * Pose::from_parts(
                 Translation3::identity(),
@@ -222,7 +370,7 @@ pub fn rank_grasp_alternatives(
             .push("180° flip: the tool is not a parallel-jaw gripper".into());
     }
     if settings.max_tilt > 0.0 {
-        match tilt_axis(world_T_grasp, tool, obstacles)? {
+        match tilt_axis(world_T_grasp, groups)? {
             Ok((name, u)) => {
                 let n = (settings.max_tilt / settings.tilt_step - 1e-9)
                     .ceil()
@@ -242,6 +390,8 @@ pub fn rank_grasp_alternatives(
             }
             Err(why) => out.skipped.push(format!("tilt: {why}")),
         }
+    } else {
+        out.skipped.push("tilt: the largest tilt is 0".into());
     }
     Ok(out)
 }
@@ -268,42 +418,43 @@ fn rotate_about(p: &Vector3<f64>, axis: &Unit<Vector3<f64>>, angle: f64) -> Pose
 /// The obstacle tilted away from, and the world rotation axis of the tilt.
 type TiltAxis = (String, Unit<Vector3<f64>>);
 
-/// The axis that tilts the palm away from the nearest obstacle with a direction across the
-/// approach axis: u = n × z, with n pointing from the obstacle to the grasp point. `Err` says
-/// why there is none.
+/// The axis that tilts the palm away from the obstacle with the least slack (distance minus its
+/// group's margin) that lies across the approach axis: u = n × z, with n pointing from the
+/// obstacle to the grasp point. `Err` says why there is none.
 fn tilt_axis(
     world_T_grasp: &Pose,
-    tool: &ToolShapes,
-    obstacles: &[&ObstacleSet],
+    groups: &[ClearanceGroup],
 ) -> Result<Result<TiltAxis, String>, CollisionError> {
-    let obs = flatten(obstacles);
     let w = Rt::from_pose(world_T_grasp);
     let o = world_T_grasp.translation.vector;
     let z: V3 = world_T_grasp.rotation * Vector3::z();
     let mut best: Option<(f64, String, Unit<Vector3<f64>>)> = None;
-    for s in &obs {
-        // Distance of the tool to this obstacle (exact, over the tool's parts).
-        let mut d = f64::INFINITY;
-        for p in &tool.parts {
-            d = d.min(super::narrow::exact_distance_static(&w, p, s)?);
-        }
-        if best.as_ref().is_some_and(|b| d >= b.0) {
-            continue;
-        }
-        let proj = s
-            .part
-            .geom
-            .shape()
-            .project_point(&s.geom_pose, pvec(&o), false);
-        let away = o - nvec(proj.point);
-        let away = if proj.is_inside { -away } else { away };
-        let lateral = away - z * z.dot(&away);
-        // Obstacles along the approach axis (the floor under the object) give no direction.
-        if lateral.norm() < 0.2 * away.norm().max(1e-12) || lateral.norm() < 1e-9 {
-            continue;
-        }
-        if let Some(u) = Unit::try_new(lateral.cross(&z), 1e-12) {
-            best = Some((d, s.part.name.clone(), u));
+    for g in groups {
+        for s in flatten(g.obstacles) {
+            // Slack of the group's parts against this obstacle (exact distances).
+            let mut d = f64::INFINITY;
+            for p in &g.parts.parts {
+                d = d.min(super::narrow::exact_distance_static(&w, p, s)?);
+            }
+            let slack = d - g.margin;
+            if best.as_ref().is_some_and(|b| slack >= b.0) {
+                continue;
+            }
+            let proj = s
+                .part
+                .geom
+                .shape()
+                .project_point(&s.geom_pose, pvec(&o), false);
+            let away = o - nvec(proj.point);
+            let away = if proj.is_inside { -away } else { away };
+            let lateral = away - z * z.dot(&away);
+            // Obstacles along the approach axis (the floor under the object) give no direction.
+            if lateral.norm() < 0.2 * away.norm().max(1e-12) || lateral.norm() < 1e-9 {
+                continue;
+            }
+            if let Some(u) = Unit::try_new(lateral.cross(&z), 1e-12) {
+                best = Some((slack, s.part.name.clone(), u));
+            }
         }
     }
     Ok(match best {

@@ -69,6 +69,52 @@ pub fn check_grasp_pose(
     check_tool_pose(tool, world_T_grasp, &all, settings)
 }
 
+/// One family of pairs of a grouped check: parts rigid with the TCP (the tool, a camera housing)
+/// against a list of obstacle sets, with its own safety margin.
+#[derive(Debug, Clone, Copy)]
+pub struct ClearanceGroup<'a> {
+    /// For reports, e.g. "tool vs bin floor".
+    pub label: &'static str,
+    pub parts: &'a ToolShapes,
+    pub obstacles: &'a [&'a ObstacleSet],
+    pub margin: f64,
+}
+
+/// The TCP at `world_T_tcp`, every group checked with its own margin. The report is the pair
+/// with the least slack (distance − its group's margin): `margin` is that group's, `collides`
+/// is true when any group breaks its margin.
+pub fn check_tool_pose_grouped(
+    groups: &[ClearanceGroup],
+    world_T_tcp: &Pose,
+) -> Result<DistanceReport, CollisionError> {
+    check_pose_finite("world_T_tcp", world_T_tcp)?;
+    let mut problems = Vec::new();
+    for g in groups {
+        check_margin(&mut problems, &format!("margin of '{}'", g.label), g.margin);
+    }
+    problems_to_result(problems)?;
+    let w = Rt::from_pose(world_T_tcp);
+    let mut best: Option<DistanceReport> = None;
+    for g in groups {
+        let obs = flatten(g.obstacles);
+        let hit = closest_static(&w, &g.parts.parts, &obs, true)?;
+        let r = report(&g.parts.parts, &obs, hit, g.margin);
+        let slack = r.min_distance - r.margin;
+        if best
+            .as_ref()
+            .is_none_or(|b| slack < b.min_distance - b.margin)
+        {
+            best = Some(r);
+        }
+    }
+    Ok(best.unwrap_or(DistanceReport {
+        margin: groups.first().map_or(0.0, |g| g.margin),
+        collides: false,
+        min_distance: f64::INFINITY,
+        closest: None,
+    }))
+}
+
 pub(crate) fn flatten<'a>(sets: &[&'a ObstacleSet]) -> Vec<&'a StaticPart> {
     sets.iter().flat_map(|s| s.items.iter()).collect()
 }

@@ -1,6 +1,6 @@
 //! One CLIK step by damped least squares on a 6×6 Cholesky factor.
 
-use super::dls::{jjt_lower, quadratic_form, trace, Ldlt6, Sym6};
+use super::dls::{jjt_lower, trace, Ldlt6, Sym6};
 use super::{non_negative, positive, IkError, Target};
 use crate::kinematics::{jacobian, Data};
 use crate::model::RobotModel;
@@ -58,6 +58,8 @@ pub struct Workspace {
     pub kin: Data,
     /// Warm start of the inverse iteration for the smallest eigenvector of J J^T.
     pub(crate) min_dir: Vector6<f64>,
+    /// Factor of the damped J J^T, reused across steps so that nothing is copied or zeroed.
+    factor: Ldlt6,
 }
 
 impl Workspace {
@@ -65,6 +67,7 @@ impl Workspace {
         Workspace {
             kin: Data::new(model),
             min_dir: Vector6::repeat(1.0 / 6f64.sqrt()),
+            factor: Ldlt6::ZERO,
         }
     }
 
@@ -86,48 +89,58 @@ pub struct ClikStepInfo {
     pub damping: f64,
 }
 
-/// Estimate of sqrt(lambda_min(A)) by inverse iteration warm-started from the last direction.
-/// The Rayleigh quotient is never below lambda_min, so a poorly converged estimate errs towards
-/// less damping, and the warm start makes two iterations enough along a smooth path.
+/// Estimate of sqrt(lambda_min(A)) by inverse iteration warm-started from the last direction,
+/// with `factor` = A + shift I. The Rayleigh quotient is never below lambda_min, so a poorly
+/// converged estimate errs towards less damping, and the warm start makes two iterations enough
+/// along a smooth path.
 #[inline]
-fn smallest_sigma(a: &Sym6, factor: &Ldlt6, dir: &mut Vector6<f64>) -> f64 {
-    let mut x: [f64; 6] = (*dir).into();
-    for _ in 0..2 {
-        let y = factor.solve(&x);
-        let n = y.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(n.is_finite() && n > 0.0) {
-            return 0.0;
-        }
-        x = y.map(|v| v / n);
+fn smallest_sigma(factor: &Ldlt6, shift: f64, dir: &mut Vector6<f64>) -> f64 {
+    // Two solves y1 = M^-1 x, y2 = M^-1 y1 with one normalisation at the end (scaling commutes
+    // with the solves). Since M y2 = y1, y2^T A y2 = y2.y1 - shift |y2|^2: the Rayleigh
+    // quotient needs no product with A.
+    let y1 = factor.solve(&(*dir).into());
+    let y2 = factor.solve(&y1);
+    let n2: f64 = y2.iter().map(|v| v * v).sum();
+    if !(n2.is_finite() && n2 > 0.0) {
+        return 0.0;
     }
-    *dir = Vector6::from(x);
-    quadratic_form(a, &x).max(0.0).sqrt()
+    let inv_n = 1.0 / n2.sqrt();
+    *dir = Vector6::from(y2.map(|v| v * inv_n));
+    let y2_y1: f64 = y2.iter().zip(&y1).map(|(a, b)| a * b).sum();
+    (y2_y1 / n2 - shift).max(0.0).sqrt()
 }
 
-/// Factor of J J^T + lambda^2 I with lambda^2 = lambda_max^2 (1 - (sigma/eps)^2) only when
-/// sigma < eps; returns (factor, sigma, lambda). `None` only on non-finite input.
+/// Solves (J J^T + lambda^2 I) y = `rhs` with lambda^2 = lambda_max^2 (1 - (sigma/eps)^2) only
+/// when sigma < eps, factoring into `factor`; returns (y, sigma, lambda). `None` only on
+/// non-finite input. `b` is the task vector v_d + K e (its norm scales lambda when
+/// `damping_error_scale` > 0).
 #[inline]
-pub(crate) fn dls_factor(
+pub(crate) fn dls_solve(
     a: &Sym6,
     settings: &ClikSettings,
-    error_norm: f64,
+    b: &[f64; 6],
+    rhs: &[f64; 6],
     dir: &mut Vector6<f64>,
-) -> Option<(Ldlt6, f64, f64)> {
+    factor: &mut Ldlt6,
+) -> Option<([f64; 6], f64, f64)> {
     // A tiny regularisation keeps the factorisation defined at exact singularities.
     let tiny = 1e-12 * (1.0 + trace(a));
-    let base = Ldlt6::factor(a, tiny);
-    let sigma = match &base {
-        Some(f) => smallest_sigma(a, f, dir),
-        None => 0.0,
-    };
     let eps = settings.singular_threshold;
-    if sigma >= eps {
-        if let Some(f) = base {
-            return Some((f, sigma, 0.0));
+    let sigma = if factor.factor(a, tiny) {
+        // Solved before sigma is known: when no damping is needed (the usual case) this solve
+        // runs alongside the inverse iteration instead of after it; otherwise it is dropped.
+        let y = factor.solve(rhs);
+        let sigma = smallest_sigma(factor, tiny, dir);
+        if sigma >= eps {
+            return Some((y, sigma, 0.0));
         }
-    }
+        sigma
+    } else {
+        0.0
+    };
     let ratio = (sigma / eps).min(1.0);
     let error_factor = if settings.damping_error_scale > 0.0 {
+        let error_norm = b.iter().map(|v| v * v).sum::<f64>().sqrt();
         let r = (error_norm / settings.damping_error_scale).min(1.0);
         r * r
     } else {
@@ -137,11 +150,14 @@ pub(crate) fn dls_factor(
         (settings.damping_max * settings.damping_max * (1.0 - ratio * ratio) * error_factor)
             .max(tiny);
     // A + lambda^2 I with lambda^2 > 0 is positive definite: this fails only on non-finite input.
-    Ldlt6::factor(a, lambda2).map(|f| (f, sigma, lambda2.sqrt()))
+    factor
+        .factor(a, lambda2)
+        .then(|| (factor.solve(rhs), sigma, lambda2.sqrt()))
 }
 
 /// One CLIK step: writes qdot_r = J^+ (v_d + K e) [+ (I - J^+ J) qdot_0] into `qdot`.
-/// `q_orientation` is the current TCP orientation's quaternion, computed here.
+/// `q_orientation` is the current TCP orientation's quaternion, computed here. On an error
+/// `qdot` holds no meaningful value.
 #[inline]
 pub fn clik_step(
     model: &RobotModel,
@@ -167,22 +183,23 @@ pub fn clik_step(
     let lin = target.linear_velocity + e_p * settings.gain_position;
     let ang = target.angular_velocity + e_o * settings.gain_orientation;
     let b = [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z];
-    let b_norm = b.iter().map(|v| v * v).sum::<f64>().sqrt();
 
     let jac = &ws.kin.jac;
     let a = jjt_lower(jac);
-    let (factor, sigma, damping) = dls_factor(&a, settings, b_norm, &mut ws.min_dir)
-        .ok_or(IkError::NonFinite { what: "Jacobian" })?;
+    // The right-hand side does not depend on the factorisation: it comes first so that it runs
+    // in the shadow of the factorisation's divisions.
     let mut rhs = b;
     if model.dof() > 6 && settings.nullspace_gain > 0.0 {
         // qdot_0 = -k0 grad w, w = 1/(2n) sum ((q_i - mid_i) / range_i)^2: pushes joints to
         // mid-range without disturbing the task. J^+ b + (I - J^+ J) qdot_0 is computed as
         // qdot_0 + J^T A^-1 (b - J qdot_0): one solve instead of two. qdot holds qdot_0 first.
         let n = model.dof() as f64;
+        let k0 = -settings.nullspace_gain;
         for ((qd, &qi), l) in qdot.iter_mut().zip(q).zip(&model.limits) {
             let range = l.upper - l.lower;
-            *qd = if range.is_finite() && range > 0.0 {
-                -settings.nullspace_gain * (qi - l.mid()) / (n * range * range)
+            // 0 < range < inf also means both limits are finite, so mid = (lower + upper) / 2.
+            *qd = if range > 0.0 && range < f64::INFINITY {
+                k0 * (qi - 0.5 * (l.lower + l.upper)) / (n * range * range)
             } else {
                 0.0
             };
@@ -195,7 +212,9 @@ pub fn clik_step(
     } else {
         qdot.fill(0.0);
     }
-    let y = Vector6::from(factor.solve(&rhs));
+    let (y, sigma, damping) = dls_solve(&a, settings, &b, &rhs, &mut ws.min_dir, &mut ws.factor)
+        .ok_or(IkError::NonFinite { what: "Jacobian" })?;
+    let y = Vector6::from(y);
     for (qd, col) in qdot.iter_mut().zip(jac) {
         *qd += col.dot(&y);
     }

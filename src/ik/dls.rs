@@ -31,19 +31,6 @@ pub(crate) fn trace(a: &Sym6) -> f64 {
     (0..6).map(|i| a[i][i]).sum()
 }
 
-/// x^T A x.
-#[inline]
-pub(crate) fn quadratic_form(a: &Sym6, x: &[f64; 6]) -> f64 {
-    let mut s = 0.0;
-    for i in 0..6 {
-        s += a[i][i] * x[i] * x[i];
-        for j in 0..i {
-            s += 2.0 * a[i][j] * x[i] * x[j];
-        }
-    }
-    s
-}
-
 /// A = L D L^T with unit lower-triangular L (strict lower part of `l`; D on its diagonal).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Ldlt6 {
@@ -52,56 +39,87 @@ pub(crate) struct Ldlt6 {
 }
 
 impl Ldlt6 {
-    /// Factors A + shift I; `None` when it is not positive definite (or not finite).
+    pub(crate) const ZERO: Ldlt6 = Ldlt6 {
+        l: [[0.0; 6]; 6],
+        d_inv: [0.0; 6],
+    };
+
+    /// Factors A + shift I into `self` (in place: no copy of A, nothing returned by value);
+    /// false when it is not positive definite (or not finite), and `self` is then garbage.
     #[inline]
-    pub(crate) fn factor(a: &Sym6, shift: f64) -> Option<Ldlt6> {
-        // In place on a copy: entry (i, j) of A is read just before L's (i, j) replaces it, and
-        // the diagonal holds D.
-        let mut l = *a;
-        let mut d = [0.0; 6];
-        let mut d_inv = [0.0; 6];
-        for j in 0..6 {
-            let (done, below) = l.split_at_mut(j + 1);
-            let rj = &mut done[j];
-            let mut dj = rj[j] + shift;
-            for (ljk, dk) in rj[..j].iter().zip(&d[..j]) {
-                dj -= ljk * ljk * dk;
-            }
-            // `!(dj > 0)` also rejects NaN.
-            if !(dj > 0.0) {
-                return None;
-            }
-            rj[j] = dj;
-            d[j] = dj;
-            d_inv[j] = 1.0 / dj;
-            for ri in below.iter_mut() {
-                let mut s = ri[j];
-                for ((lik, ljk), dk) in ri[..j].iter().zip(&rj[..j]).zip(&d[..j]) {
-                    s -= lik * ljk * dk;
-                }
-                ri[j] = s * d_inv[j];
-            }
-        }
-        Some(Ldlt6 { l, d_inv })
+    pub(crate) fn factor(&mut self, a: &Sym6, shift: f64) -> bool {
+        let (l, d) = (&mut self.l, &mut self.d_inv);
+        // One call per column with the column as a constant, so every loop is fully unrolled.
+        factor_column::<0>(l, d, a, shift)
+            && factor_column::<1>(l, d, a, shift)
+            && factor_column::<2>(l, d, a, shift)
+            && factor_column::<3>(l, d, a, shift)
+            && factor_column::<4>(l, d, a, shift)
+            && factor_column::<5>(l, d, a, shift)
     }
 
     #[inline]
     pub(crate) fn solve(&self, b: &[f64; 6]) -> [f64; 6] {
-        let mut y = *b;
-        for i in 0..6 {
-            for k in 0..i {
-                y[i] -= self.l[i][k] * y[k];
-            }
+        let (l, mut y) = (&self.l, *b);
+        forward_row::<1>(l, &mut y);
+        forward_row::<2>(l, &mut y);
+        forward_row::<3>(l, &mut y);
+        forward_row::<4>(l, &mut y);
+        forward_row::<5>(l, &mut y);
+        for (yi, di) in y.iter_mut().zip(&self.d_inv) {
+            *yi *= di;
         }
-        for i in 0..6 {
-            y[i] *= self.d_inv[i];
-        }
-        for i in (0..6).rev() {
-            for k in i + 1..6 {
-                y[i] -= self.l[k][i] * y[k];
-            }
-        }
+        backward_row::<4>(l, &mut y);
+        backward_row::<3>(l, &mut y);
+        backward_row::<2>(l, &mut y);
+        backward_row::<1>(l, &mut y);
+        backward_row::<0>(l, &mut y);
         y
+    }
+}
+
+/// Column J of L and D (the diagonal of `l` holds D), from the columns before it.
+#[inline(always)]
+fn factor_column<const J: usize>(l: &mut Sym6, d_inv: &mut [f64; 6], a: &Sym6, shift: f64) -> bool {
+    // Row J of L D, so that each product l_ik (l_Jk d_k) costs one multiplication.
+    let mut ld = [0.0; J];
+    for (k, v) in ld.iter_mut().enumerate() {
+        *v = l[J][k] * l[k][k];
+    }
+    let mut dj = a[J][J] + shift;
+    for (k, v) in ld.iter().enumerate() {
+        dj -= l[J][k] * v;
+    }
+    // `!(dj > 0)` also rejects NaN.
+    if !(dj > 0.0) {
+        return false;
+    }
+    l[J][J] = dj;
+    let inv = 1.0 / dj;
+    d_inv[J] = inv;
+    for i in J + 1..6 {
+        let mut s = a[i][J];
+        for (k, v) in ld.iter().enumerate() {
+            s -= l[i][k] * v;
+        }
+        l[i][J] = s * inv;
+    }
+    true
+}
+
+/// y_I -= sum_k<I L_Ik y_k (forward substitution, row I).
+#[inline(always)]
+fn forward_row<const I: usize>(l: &Sym6, y: &mut [f64; 6]) {
+    for k in 0..I {
+        y[I] -= l[I][k] * y[k];
+    }
+}
+
+/// y_I -= sum_k>I L_kI y_k (back substitution with L^T, row I).
+#[inline(always)]
+fn backward_row<const I: usize>(l: &Sym6, y: &mut [f64; 6]) {
+    for k in I + 1..6 {
+        y[I] -= l[k][I] * y[k];
     }
 }
 
@@ -120,7 +138,9 @@ mod tests {
             row[i] += 1.0;
         }
         let b = [1.0, -2.0, 0.5, 0.0, 3.0, -1.0];
-        let x = Ldlt6::factor(&a, 0.0).unwrap().solve(&b);
+        let mut f = Ldlt6::ZERO;
+        assert!(f.factor(&a, 0.0));
+        let x = f.solve(&b);
         for i in 0..6 {
             let mut ax = 0.0;
             for j in 0..6 {
@@ -131,6 +151,6 @@ mod tests {
         }
         let mut indefinite = a;
         indefinite[2][2] = -1.0;
-        assert!(Ldlt6::factor(&indefinite, 0.0).is_none());
+        assert!(!f.factor(&indefinite, 0.0));
     }
 }

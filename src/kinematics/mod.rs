@@ -23,9 +23,6 @@ pub struct Data {
     pub(crate) base_T_tcp: Rt,
     /// Jacobian columns [vx vy vz wx wy wz] at the TCP origin, in base axes.
     pub(crate) jac: Vec<Vector6<f64>>,
-    /// (sin q_i, cos q_i) of rotational joints, computed in a pass of their own so that the
-    /// frame loop has no calls (a call spills every vector register).
-    sincos: Vec<(f64, f64)>,
 }
 
 impl Data {
@@ -34,7 +31,6 @@ impl Data {
             frames: vec![Rt::IDENTITY; model.dof()],
             base_T_tcp: Rt::IDENTITY,
             jac: vec![Vector6::zeros(); model.dof()],
-            sincos: vec![(0.0, 1.0); model.dof()],
         }
     }
 
@@ -76,71 +72,111 @@ fn cols(r: &nalgebra::Matrix3<f64>) -> &Cols {
     &r.data.0
 }
 
+/// A 3-vector as one SIMD pair (x, y) and a scalar z. Written this way the compiler keeps
+/// each column in one register pair instead of pairing entries of different columns, which
+/// cost shuffles on every joint.
+#[derive(Clone, Copy)]
+struct V3 {
+    xy: [f64; 2],
+    z: f64,
+}
+
+impl V3 {
+    #[inline(always)]
+    fn load(a: &[f64; 3]) -> V3 {
+        V3 {
+            xy: [a[0], a[1]],
+            z: a[2],
+        }
+    }
+
+    #[inline(always)]
+    fn array(self) -> [f64; 3] {
+        [self.xy[0], self.xy[1], self.z]
+    }
+
+    #[inline(always)]
+    fn scale(self, k: f64) -> V3 {
+        V3 {
+            xy: [self.xy[0] * k, self.xy[1] * k],
+            z: self.z * k,
+        }
+    }
+
+    #[inline(always)]
+    fn add(self, o: V3) -> V3 {
+        V3 {
+            xy: [self.xy[0] + o.xy[0], self.xy[1] + o.xy[1]],
+            z: self.z + o.z,
+        }
+    }
+
+    #[inline(always)]
+    fn sub(self, o: V3) -> V3 {
+        V3 {
+            xy: [self.xy[0] - o.xy[0], self.xy[1] - o.xy[1]],
+            z: self.z - o.z,
+        }
+    }
+}
+
 /// `r * p` summed in the order of nalgebra's `Matrix3 * Vector3`, ((r0 p0 + r1 p1) + r2 p2), so
 /// results stay bit-identical to the composed-`Rt` form.
 #[inline(always)]
-fn rotate(r: &Cols, p: &[f64; 3]) -> [f64; 3] {
-    let mut v = [0.0; 3];
-    for k in 0..3 {
-        v[k] = r[0][k] * p[0] + r[1][k] * p[1] + r[2][k] * p[2];
-    }
-    v
+fn rotate(r: &Cols, p: &[f64; 3]) -> V3 {
+    let v = V3::load(&r[0]).scale(p[0]);
+    v.add(V3::load(&r[1]).scale(p[1]))
+        .add(V3::load(&r[2]).scale(p[2]))
+}
+
+/// `a * b` (rotation part: each column of `b` rotated by `a`).
+#[inline(always)]
+fn compose(a: &Rt, b: &Rt) -> Rt {
+    let (r, m) = (cols(&a.r), cols(&b.r));
+    let t = V3::load(&a.t.into()).add(rotate(r, &b.t.into()));
+    rt([rotate(r, &m[0]), rotate(r, &m[1]), rotate(r, &m[2])], t)
 }
 
 #[inline(always)]
-fn add3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-/// Columns (a, b) of the origin's rotated frame turned by the joint angle: (c a + s b, c b - s a).
-#[inline(always)]
-fn turn(a: &[f64; 3], ca: f64, sa: f64, b: &[f64; 3], cb: f64, sb: f64) -> ([f64; 3], [f64; 3]) {
-    let mut x = [0.0; 3];
-    let mut y = [0.0; 3];
-    for k in 0..3 {
-        x[k] = a[k] * ca + b[k] * sb;
-        y[k] = b[k] * cb - a[k] * sa;
+fn rt(r: [V3; 3], t: V3) -> Rt {
+    Rt {
+        r: nalgebra::Matrix3::from_data(nalgebra::ArrayStorage(r.map(V3::array))),
+        t: Vector3::from(t.array()),
     }
-    (x, y)
 }
 
 /// `base_T_joint` after the motion of one joint, from the previous joint frame `prev`.
 #[inline(always)]
 fn joint_frame(prev: &Rt, origin: &JointOrigin, kind: JointKind, qi: f64, sc: (f64, f64)) -> Rt {
     let r = cols(&prev.r);
-    let t = add3(&prev.t.into(), &rotate(r, &origin.translation.into()));
-    let out: Cols;
-    let mut t = t;
-    match kind {
-        JointKind::Revolute | JointKind::Continuous => {
-            let (s, c) = sc;
-            match &origin.rotation {
-                ConstRotation::SignedPermutation { src, sign } => {
-                    // The signs fold into c and s exactly (multiplying by ±1 only flips a sign).
-                    let (a, b) = (&r[src[0] as usize], &r[src[1] as usize]);
-                    let z = &r[src[2] as usize];
-                    let (x, y) = turn(a, c * sign[0], s * sign[0], b, c * sign[1], s * sign[1]);
-                    out = [x, y, [z[0] * sign[2], z[1] * sign[2], z[2] * sign[2]]];
-                }
-                ConstRotation::General(m) => {
-                    let m = cols(m);
-                    let (a, b, z) = (rotate(r, &m[0]), rotate(r, &m[1]), rotate(r, &m[2]));
-                    let (x, y) = turn(&a, c, s, &b, c, s);
-                    out = [x, y, z];
-                }
-            }
-        }
-        JointKind::Prismatic => {
-            out = cols(&origin.rotation.right_multiply(&prev.r)).to_owned();
-            for k in 0..3 {
-                t[k] += out[2][k] * qi;
-            }
-        }
+    let t = V3::load(&prev.t.into()).add(rotate(r, &origin.translation.into()));
+    if kind == JointKind::Prismatic {
+        let out = origin.rotation.right_multiply(&prev.r);
+        let z = V3::load(&cols(&out)[2]);
+        return Rt {
+            r: out,
+            t: Vector3::from(t.add(z.scale(qi)).array()),
+        };
     }
-    Rt {
-        r: nalgebra::Matrix3::from_data(nalgebra::ArrayStorage(out)),
-        t: Vector3::from(t),
-    }
+    let (s, c) = sc;
+    // Columns (a, b, z) of prev * origin rotation; (a, b) turned by the joint angle.
+    let (a, b, z, ca, sa, cb, sb) = match &origin.rotation {
+        ConstRotation::SignedPermutation { src, sign } => {
+            let a = V3::load(&r[src[0] as usize]);
+            let b = V3::load(&r[src[1] as usize]);
+            let z = V3::load(&r[src[2] as usize]).scale(sign[2]);
+            // The signs fold into c and s exactly (multiplying by ±1 only flips a sign).
+            (a, b, z, c * sign[0], s * sign[0], c * sign[1], s * sign[1])
+        }
+        ConstRotation::General(m) => {
+            let m = cols(m);
+            let (a, b, z) = (rotate(r, &m[0]), rotate(r, &m[1]), rotate(r, &m[2]));
+            (a, b, z, c, s, c, s)
+        }
+    };
+    let x = a.scale(ca).add(b.scale(sb));
+    let y = b.scale(cb).sub(a.scale(sa));
+    rt([x, y, z], t)
 }
 
 /// Computes every joint frame and the TCP pose; returns `base_T_tcp`.
@@ -151,29 +187,39 @@ pub fn forward_kinematics<'a>(
     q: &[f64],
 ) -> Result<&'a Rt, KinematicsError> {
     check_dof(model, q)?;
-    for ((sc, kind), &qi) in data.sincos.iter_mut().zip(&model.kinds).zip(q) {
-        if kind.is_rotational() {
-            // libm's sincos shares one range reduction: about half the cost of std's sin_cos here.
-            *sc = libm::sincos(qi);
-        }
-    }
-    let joints = model
-        .origins
-        .iter()
-        .zip(&model.kinds)
-        .zip(q)
-        .zip(&data.sincos);
-    for (i, (((origin, kind), &qi), &sc)) in joints.enumerate() {
+    let n = q.len();
+    let (origins, kinds, frames) = (
+        &model.origins[..n],
+        &model.kinds[..n],
+        &mut data.frames[..n],
+    );
+    for i in 0..n {
+        // sincos is called in the frame loop rather than in a pass of its own (the out-of-order
+        // core then overlaps the sines of the next joints with this joint's frame), and first
+        // in the iteration, where no vector register is live across the call. (Unused for a
+        // prismatic joint: computing it anyway keeps the loop free of a branch.)
+        let sc = libm::sincos(q[i]);
         // The previous frame is read where it was stored: the permuted column loads index
         // memory, and a running copy on the stack would be stored twice.
-        let (done, rest) = data.frames.split_at_mut(i);
-        let prev = done.last().unwrap_or(&Rt::IDENTITY);
-        if let Some(f) = rest.first_mut() {
-            *f = joint_frame(prev, origin, *kind, qi, sc);
-        }
+        let prev = if i == 0 {
+            &Rt::IDENTITY
+        } else {
+            &frames[i - 1]
+        };
+        frames[i] = joint_frame(prev, &origins[i], kinds[i], q[i], sc);
     }
     let last = data.frames.last().unwrap_or(&Rt::IDENTITY);
-    data.base_T_tcp = last.compose(&model.last_T_tcp);
+    let tcp = &model.last_T_tcp;
+    data.base_T_tcp = if tcp.r == Rt::IDENTITY.r {
+        // A tip without a rotation of its own (the usual flange): the product would only copy.
+        let t = V3::load(&last.t.into()).add(rotate(cols(&last.r), &tcp.t.into()));
+        Rt {
+            r: last.r,
+            t: Vector3::from(t.array()),
+        }
+    } else {
+        compose(last, tcp)
+    };
     Ok(&data.base_T_tcp)
 }
 

@@ -613,7 +613,9 @@ impl SimArm {
                 let (mb, _) = mb_joints.get_mut(joints[0]).expect("multibody");
                 mb.apply_displacements(&disp);
                 mb.generalized_velocity_mut().fill(0.0);
-                mb.forward_kinematics(&world.physics.bodies, false);
+                // Read the root pose from its (fixed) body: with `false` the root falls back to its
+                // joint frame, the identity, and the loader's shift to world_T_base is lost.
+                mb.forward_kinematics(&world.physics.bodies, true);
                 mb.update_rigid_bodies(&mut world.physics.bodies, true);
                 for &b in &self.link_bodies {
                     if let Some(rb) = world.physics.bodies.get_mut(b) {

@@ -2,14 +2,25 @@
 //! (a rapier multibody driven by PD joint motors, or an ideal kinematic arm), its tool (a
 //! parallel-jaw gripper or a suction cup) and a simulated RGB-D camera.
 //!
-//! Inputs are plain numbers (poses, sizes, [`crate::model::ShapeGeometry`] primitives and a
-//! [`crate::model::RobotModel`]), so this layer needs nothing from `cell` or `perception`.
+//! The physics core (`world`, `arm`, `gripper`, `camera`) takes plain numbers (poses, sizes,
+//! [`crate::model::ShapeGeometry`] primitives and a [`crate::model::RobotModel`]); `perceive`
+//! and `faults` connect it to the `cell` and `perception` layers above.
 //!
 //! - [`world`]: [`SimWorld`], the bin, the table, objects dropped at seeded poses and settled.
 //! - [`arm`]: [`SimArm`] (`command` → `step` → `read`), tracking statistics.
 //! - [`gripper`]: [`ParallelJawSpec`], [`SuctionSpec`], the attached [`SimTool`] and the grasp
 //!   check ([`GraspMonitor`], [`lift_and_hold`]).
 //! - [`camera`]: [`SimCamera`], depth by ray casting, keypoints with occlusion tests.
+//! - [`perceive`]: the sim world, arm, tool and camera built from a [`crate::cell::Cell`]
+//!   ([`world_for_cell`], [`object_spec`], [`arm_for_cell`], [`tool_spec`], [`sim_camera`]),
+//!   and [`to_perception`]: a [`Capture`] as a real detector and RGB-D sensor give it (a
+//!   `perception::PerceptionInput`, the depth image in the colour camera's optical frame, its
+//!   camera), with the truth per detection id. A depth resolution other than `[camera.depth]`'s
+//!   needs [`cell_for_sensor`] (the colour → depth pixel map; a stale map is refused).
+//! - [`faults`]: [`FaultConfig`] (the `--faults` TOML: keypoint noise and outliers, missing
+//!   keypoints, depth noise and holes, hand-eye error, encoder noise, torque saturation, slip,
+//!   perception dropout and garbage; all off by default) and the seeded [`FaultInjector`] the
+//!   simulated cell calls, counting what it injected in [`FaultStats`].
 //!
 //! rapier3d 0.36 works in f32 and glam types (rapier3d-urdf only loads into the f32 build); the
 //! crate's f64 nalgebra [`Pose`]s are converted at the edge of this module ([`to_rapier`],
@@ -31,19 +42,33 @@
 //! process and compared across two). The world steps single-threaded; no rayon in rapier here.
 
 pub mod arm;
+pub mod calibration_target;
 pub mod camera;
+pub mod episode;
 mod contacts;
+pub mod faults;
 pub mod gripper;
+pub mod perceive;
 pub mod world;
 
+pub use episode::{
+    check_episode_settings, run_episode, AttemptTruth, Collision, EpisodeReport, EpisodeSettings,
+};
 pub use arm::{ArmGains, ArmKind, ArmSettings, SimArm, StepReport, TrackingStats};
 pub use camera::{
     CameraMount, CameraView, Capture, CaptureNoise, DetectionTruth, PixelBox, SimCamera,
     SimDetection,
 };
+pub use faults::{
+    FaultConfig, FaultInjector, FaultStats, GarbageKind, PerceptionFaults, SlipEvent,
+};
 pub use gripper::{
     lift_and_hold, GraspMonitor, GraspOutcome, GraspReport, GraspSettings, ParallelJaw,
     ParallelJawSpec, SealCheck, SimTool, SuctionCup, SuctionSpec, ToolSpec,
+};
+pub use perceive::{
+    arm_for_cell, bin_spec, cell_for_sensor, depth_pixel_map, object_spec, sim_camera,
+    to_perception, tool_spec, world_for_cell, ObjectPhysics, SensorSettings, SimPerception,
 };
 pub use world::{
     BinSpec, DropReport, DropSettings, ObjectPrimitive, ObjectSpec, Owner, SettleReport,

@@ -77,7 +77,7 @@ impl Owner {
 }
 
 /// Integration settings of the world.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WorldSettings {
     /// Physics step (s). The controller may tick faster or slower (see `arm`).
     pub physics_dt: f64,
@@ -759,7 +759,7 @@ fn prism(radius: f64, length: f64, sides: usize) -> SharedShape {
 }
 
 /// How objects are dropped into the bin.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct DropSettings {
     pub seed: u64,
     /// Release height of the object centre above the inner bin floor (m); 0.8 in seed 000.
@@ -801,7 +801,7 @@ impl DropSettings {
 }
 
 /// When a pile counts as settled: every object below both speeds (or asleep) for `calm_time`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SettleSettings {
     pub max_linear_velocity: f64,
     pub max_angular_velocity: f64,

@@ -7,6 +7,8 @@
 //! - [`review_circle`]: the re-view arc of the camera around a centre point.
 //! - [`tracking`]: CLIK (Eq. 5-6) at the controller rate along any [`CartesianPath`], every
 //!   sample checked against joint limits, tracking errors and singularity, with time scaling.
+//! - [`joint_move`]: synchronised quintic free-space moves in joint space (transfer to the place
+//!   pose and back).
 //! - [`plan`]: [`plan_grasp`] / [`plan_review_circle`] with [`PlanSettings`], the summary and the
 //!   trajectory CSV.
 //!
@@ -14,12 +16,14 @@
 //! model and a reusable workspace.
 
 pub mod grasp_path;
+pub mod joint_move;
 pub mod plan;
 pub mod review_circle;
 pub mod time_law;
 pub mod tracking;
 
 pub use grasp_path::{AfterLift, GraspPath, GraspPathSpec, LinearSegment};
+pub use joint_move::{plan_joint_move, JointMoveSettings};
 pub use plan::{
     plan_grasp, plan_review_circle, tcp_T_cam_from_flange, write_trajectory_csv,
     write_trajectory_csv_file, ClikGains, GraspPlan, PlanSettings, PlanSummary, ReviewPlan,

@@ -1,0 +1,724 @@
+//! The pick controller: View → Perceive → (Re-view, at most the cell's `review.max_attempts`)
+//! → Select → Plan → Execute → Close → Lift → Place → View, against any [`CellIo`] (the
+//! simulated cell in `sim`, or real hardware behind the same trait).
+//!
+//! The controller only knows what a real one would: encoder readings, the detector's output and
+//! the gripper's sensor. Everything it commands was planned by [`plan_pick`] or
+//! [`plan_joint_move`] and checked for joint limits and collisions with the bin first, so a
+//! fault in perception can make a pick fail but cannot make the arm leave its limits or drive
+//! into the bin. A failed grasp (the gripper sensor says nothing is held) is retried up to
+//! `max_retries_per_object` times, with the object's location avoided for `avoid_for_attempts`
+//! attempts in between.
+
+use super::pick::{plan_pick, PickMotion};
+use super::scene::{check_motion, CellScene};
+use super::{Cell, CellError};
+use crate::perception::{estimate_grasps, Capture, DepthImage, PerceptionInput, PinholeCamera};
+use crate::trajectory::{plan_joint_move, JointMoveSettings, Phase, PlanSettings, Trajectory};
+use nalgebra::Vector3;
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::time::Instant;
+
+/// A failure of the cell's input/output (a device fault, or the simulator reporting one).
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{device}: {message}")]
+pub struct IoError {
+    pub device: &'static str,
+    pub message: String,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ControllerError {
+    #[error("invalid controller settings: {}", .0.join("; "))]
+    Settings(Vec<String>),
+    #[error(transparent)]
+    Cell(#[from] CellError),
+}
+
+/// One capture as the detector delivered it.
+#[derive(Debug, Clone)]
+pub struct Perception {
+    pub input: PerceptionInput,
+    pub depth: Option<(DepthImage, PinholeCamera)>,
+}
+
+/// What streaming a trajectory did.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct Execution {
+    /// Largest joint tracking error seen (rad or m).
+    pub max_tracking_error: f64,
+    /// The gripper sensor lost the object during this motion (when one was held).
+    pub lost_grip: bool,
+}
+
+/// The gripper's own sensor after closing: finger travel for a parallel jaw, vacuum for suction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GripSensor {
+    Holding,
+    Empty,
+}
+
+/// The cell as the controller sees it.
+pub trait CellIo {
+    /// Controller clock (s).
+    fn time(&self) -> f64;
+    /// Joint encoder reading (rad or m).
+    fn read_joints(&mut self) -> Result<Vec<f64>, IoError>;
+    /// One capture at the current pose; `review_attempt` is passed on to perception.
+    fn perceive(&mut self, review_attempt: u32) -> Result<Perception, IoError>;
+    /// Streams samples `range` of `trajectory` at its rate.
+    fn execute(&mut self, trajectory: &Trajectory, range: Range<usize>)
+        -> Result<Execution, IoError>;
+    /// Closes the gripper (or switches the vacuum on) at the current pose and waits for it.
+    fn grip(&mut self) -> Result<GripSensor, IoError>;
+    /// Holds the current pose for `duration` s; returns whether the gripper still holds.
+    fn hold(&mut self, duration: f64) -> Result<GripSensor, IoError>;
+    /// Opens the gripper (or vents) and waits for it.
+    fn release(&mut self) -> Result<(), IoError>;
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ControllerSettings {
+    /// Grasp attempts in one run.
+    pub max_attempts: u32,
+    /// Controller time budget (s).
+    pub max_time: f64,
+    /// Retries of an object whose grasp failed, before it is skipped for good.
+    pub max_retries_per_object: u32,
+    /// Attempts during which a failed object's location is avoided.
+    pub avoid_for_attempts: u32,
+    /// Two candidates within this distance are the same object (m).
+    pub avoid_radius: f64,
+    /// Views in a row that see nothing before the bin counts as empty.
+    pub empty_views_to_stop: u32,
+    /// Views in a row with objects but no feasible grasp before giving up.
+    pub infeasible_views_to_stop: u32,
+    /// Perception failures (errors, garbage) in a row before stopping.
+    pub perception_failures_to_stop: u32,
+    /// Time the object is held at the place pose before release; with the transfer it makes up
+    /// the hold of the grasp check (s).
+    pub hold_at_place: f64,
+    /// Joint configuration of the place pose (above the output tray).
+    pub place_q: Vec<f64>,
+    /// Transfer moves to the place pose and back.
+    pub transfer: JointMoveSettings,
+}
+
+impl ControllerSettings {
+    /// Defaults for a cell, with the place configuration given.
+    pub fn new(place_q: Vec<f64>, controller_dt: f64) -> ControllerSettings {
+        ControllerSettings {
+            max_attempts: 100,
+            max_time: 3600.0,
+            max_retries_per_object: 2,
+            avoid_for_attempts: 2,
+            avoid_radius: 0.03,
+            empty_views_to_stop: 2,
+            infeasible_views_to_stop: 3,
+            perception_failures_to_stop: 5,
+            hold_at_place: 0.5,
+            place_q,
+            transfer: JointMoveSettings {
+                dt: controller_dt,
+                ..JointMoveSettings::default()
+            },
+        }
+    }
+
+    pub fn problems(&self, dof: usize) -> Vec<String> {
+        let mut p = Vec::new();
+        if self.max_attempts == 0 {
+            p.push("max_attempts must be >= 1".into());
+        }
+        for (n, v) in [
+            ("max_time", self.max_time),
+            ("avoid_radius", self.avoid_radius),
+            ("hold_at_place", self.hold_at_place),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                p.push(format!("{n} must be a finite number >= 0, got {v}"));
+            }
+        }
+        for (n, v) in [
+            ("empty_views_to_stop", self.empty_views_to_stop),
+            ("infeasible_views_to_stop", self.infeasible_views_to_stop),
+            ("perception_failures_to_stop", self.perception_failures_to_stop),
+        ] {
+            if v == 0 {
+                p.push(format!("{n} must be >= 1"));
+            }
+        }
+        if self.place_q.len() != dof {
+            p.push(format!(
+                "place_q has {} values, the robot has {dof} joints",
+                self.place_q.len()
+            ));
+        }
+        if let Err(e) = self.transfer.validate() {
+            p.push(format!("transfer: {e}"));
+        }
+        p
+    }
+}
+
+/// Why the run ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum StopReason {
+    /// Perception saw no object on `empty_views_to_stop` views in a row.
+    BinEmpty,
+    /// Objects were seen but none could be grasped (or all are skipped after failed retries).
+    NoFeasibleGrasp { detail: String },
+    AttemptBudget,
+    TimeBudget,
+    /// Perception failed `perception_failures_to_stop` times in a row.
+    PerceptionFailing { detail: String },
+    /// The cell reported a fault; the controller stopped where it was.
+    Fault { detail: String },
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PickOutcome {
+    /// Held through the transfer and the hold, released at the place pose.
+    Placed,
+    /// The gripper closed on nothing.
+    Missed,
+    /// The gripper sensor lost the object during the lift, the transfer or the hold.
+    Dropped { during: String },
+    /// The cell failed during the attempt.
+    Fault { detail: String },
+}
+
+impl PickOutcome {
+    pub fn cause(&self) -> &'static str {
+        match self {
+            PickOutcome::Placed => "placed",
+            PickOutcome::Missed => "missed",
+            PickOutcome::Dropped { .. } => "dropped",
+            PickOutcome::Fault { .. } => "fault",
+        }
+    }
+}
+
+/// One grasp attempt as the controller saw it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Attempt {
+    pub index: u32,
+    pub object_id: u64,
+    pub grasp: String,
+    pub variant: &'static str,
+    /// Estimated object position, base frame (m).
+    pub object_position: [f64; 3],
+    pub start_time: f64,
+    pub end_time: f64,
+    /// Re-views made before this attempt.
+    pub reviews: u32,
+    pub outcome: PickOutcome,
+    /// Wall time spent in perception and planning for this attempt (s).
+    pub compute_time: f64,
+    pub max_tracking_error: f64,
+}
+
+/// A state change, for the episode log.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Event {
+    pub time: f64,
+    pub state: &'static str,
+    pub detail: String,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunReport {
+    pub attempts: Vec<Attempt>,
+    pub reviews: u32,
+    pub perception_failures: u32,
+    /// Views with objects where no candidate planned.
+    pub infeasible_views: u32,
+    pub stop: StopReason,
+    /// Wall time in perception + planning over the run (s).
+    pub compute_time: f64,
+    pub events: Vec<Event>,
+}
+
+impl RunReport {
+    pub fn placed(&self) -> usize {
+        self.attempts
+            .iter()
+            .filter(|a| a.outcome == PickOutcome::Placed)
+            .count()
+    }
+
+    pub fn failures_by_cause(&self) -> BTreeMap<String, usize> {
+        let mut m = BTreeMap::new();
+        for a in &self.attempts {
+            if a.outcome != PickOutcome::Placed {
+                *m.entry(a.outcome.cause().to_string()).or_insert(0) += 1;
+            }
+        }
+        m
+    }
+}
+
+/// How far outside a joint limit an encoder reading may be and still start a plan (rad or m).
+pub const ENCODER_LIMIT_SLACK: f64 = 1e-3;
+
+struct Avoided {
+    position: [f64; 3],
+    failures: u32,
+    until_attempt: u32,
+}
+
+struct Run<'a, Io: CellIo> {
+    cell: &'a Cell,
+    scene: &'a CellScene,
+    plan: &'a PlanSettings,
+    settings: &'a ControllerSettings,
+    io: &'a mut Io,
+    report: RunReport,
+    avoided: Vec<Avoided>,
+}
+
+/// Runs the controller until the bin is empty, nothing is feasible, a budget is spent or the
+/// cell faults. The arm must start at rest; the first move goes to the cell's first view pose.
+pub fn run_controller<Io: CellIo>(
+    cell: &Cell,
+    scene: &CellScene,
+    plan: &PlanSettings,
+    settings: &ControllerSettings,
+    io: &mut Io,
+) -> Result<RunReport, ControllerError> {
+    let problems = settings.problems(cell.robot.dof());
+    if !problems.is_empty() {
+        return Err(ControllerError::Settings(problems));
+    }
+    let mut run = Run {
+        cell,
+        scene,
+        plan,
+        settings,
+        io,
+        report: RunReport {
+            attempts: Vec::new(),
+            reviews: 0,
+            perception_failures: 0,
+            infeasible_views: 0,
+            stop: StopReason::AttemptBudget,
+            compute_time: 0.0,
+            events: Vec::new(),
+        },
+        avoided: Vec::new(),
+    };
+    let stop = match run.main_loop() {
+        Ok(s) => s,
+        Err(Stop::Io(e)) => StopReason::Fault {
+            detail: e.to_string(),
+        },
+        Err(Stop::Cell(e)) => return Err(ControllerError::Cell(e)),
+    };
+    run.event("done", format!("{stop:?}"));
+    run.report.stop = stop;
+    Ok(run.report)
+}
+
+enum Stop {
+    Io(IoError),
+    Cell(CellError),
+}
+
+impl From<IoError> for Stop {
+    fn from(e: IoError) -> Self {
+        Stop::Io(e)
+    }
+}
+
+impl From<CellError> for Stop {
+    fn from(e: CellError) -> Self {
+        Stop::Cell(e)
+    }
+}
+
+/// Where the next step of the loop starts.
+enum Next {
+    View,
+    /// Perceive again where the arm is (after a re-view arc).
+    PerceiveHere(u32),
+}
+
+impl<Io: CellIo> Run<'_, Io> {
+    fn event(&mut self, state: &'static str, detail: String) {
+        let time = self.io.time();
+        self.report.events.push(Event {
+            time,
+            state,
+            detail,
+        });
+    }
+
+    fn view_q(&self) -> Result<Vec<f64>, Stop> {
+        self.cell.view_configurations.first().cloned().ok_or_else(|| {
+            Stop::Cell(CellError::Build {
+                cell: self.cell.config.name.clone(),
+                problems: vec!["view_poses: the cell has no view pose".into()],
+            })
+        })
+    }
+
+    /// The encoder reading as a planning start. Encoder noise can put a joint that rests at a
+    /// limit a hair outside it; such a reading (within `ENCODER_LIMIT_SLACK`) starts the plan at
+    /// the limit, anything further out is a fault.
+    fn start_q(&mut self) -> Result<Vec<f64>, Stop> {
+        let mut q = self.io.read_joints()?;
+        for (i, v) in q.iter_mut().enumerate() {
+            let lim = &self.cell.robot.limits[i];
+            if *v < lim.lower && lim.lower - *v <= ENCODER_LIMIT_SLACK {
+                *v = lim.lower;
+            } else if *v > lim.upper && *v - lim.upper <= ENCODER_LIMIT_SLACK {
+                *v = lim.upper;
+            }
+        }
+        Ok(q)
+    }
+
+    /// A checked joint move from the current reading to `goal`, executed.
+    fn joint_move(&mut self, goal: &[f64], phase: Phase) -> Result<Execution, Stop> {
+        let start = self.start_q()?;
+        if start.iter().zip(goal).all(|(a, b)| (a - b).abs() < 1e-4) {
+            return Ok(Execution::default());
+        }
+        let traj = plan_joint_move(&self.cell.robot, &start, goal, phase, &self.settings.transfer)
+            .map_err(|e| {
+                Stop::Io(IoError {
+                    device: "planner",
+                    message: format!("joint move ({}): {e}", phase.name()),
+                })
+            })?;
+        let check = check_motion(self.cell, self.scene, &traj, None)?;
+        if !check.clear {
+            return Err(Stop::Io(IoError {
+                device: "planner",
+                message: format!(
+                    "the joint move ({}) would collide: {}",
+                    phase.name(),
+                    check.describe()
+                ),
+            }));
+        }
+        let n = traj.len();
+        Ok(self.io.execute(&traj, 0..n)?)
+    }
+
+    fn main_loop(&mut self) -> Result<StopReason, Stop> {
+        let view_q = self.view_q()?;
+        let mut empty_views = 0u32;
+        let mut infeasible_views = 0u32;
+        let mut perception_failures = 0u32;
+        let mut next = Next::View;
+        loop {
+            if self.report.attempts.len() as u32 >= self.settings.max_attempts {
+                return Ok(StopReason::AttemptBudget);
+            }
+            if self.io.time() >= self.settings.max_time {
+                return Ok(StopReason::TimeBudget);
+            }
+            let review_attempt = match next {
+                Next::View => {
+                    self.event("view", String::new());
+                    self.joint_move(&view_q, Phase::ToView)?;
+                    0
+                }
+                Next::PerceiveHere(k) => k,
+            };
+            self.event("perceive", format!("review attempt {review_attempt}"));
+            let t_compute = Instant::now();
+            let perception = match self.io.perceive(review_attempt) {
+                Ok(p) => p,
+                Err(e) => {
+                    self.report.perception_failures += 1;
+                    perception_failures += 1;
+                    self.event("perceive", format!("failed: {e}"));
+                    if perception_failures >= self.settings.perception_failures_to_stop {
+                        return Ok(StopReason::PerceptionFailing {
+                            detail: e.to_string(),
+                        });
+                    }
+                    next = Next::View;
+                    continue;
+                }
+            };
+            if perception.input.objects.is_empty() {
+                empty_views += 1;
+                self.event("perceive", "nothing detected".into());
+                self.report.compute_time += t_compute.elapsed().as_secs_f64();
+                if empty_views >= self.settings.empty_views_to_stop {
+                    return Ok(StopReason::BinEmpty);
+                }
+                next = Next::View;
+                continue;
+            }
+            empty_views = 0;
+            let q0 = self.start_q()?;
+            let attempt_index = self.report.attempts.len() as u32;
+            let (input, skipped) = match self.without_avoided(&perception, attempt_index) {
+                Ok(x) => x,
+                Err(reason) => {
+                    // Garbage the perception layer rejects counts as a perception failure.
+                    self.report.perception_failures += 1;
+                    perception_failures += 1;
+                    self.event("perceive", format!("rejected: {reason}"));
+                    self.report.compute_time += t_compute.elapsed().as_secs_f64();
+                    if perception_failures >= self.settings.perception_failures_to_stop {
+                        return Ok(StopReason::PerceptionFailing { detail: reason });
+                    }
+                    next = Next::View;
+                    continue;
+                }
+            };
+            if input.objects.is_empty() {
+                self.report.compute_time += t_compute.elapsed().as_secs_f64();
+                let detail = format!(
+                    "all {skipped} detected objects are avoided after failed grasps"
+                );
+                self.event("select", detail.clone());
+                infeasible_views += 1;
+                self.report.infeasible_views += 1;
+                if infeasible_views >= self.settings.infeasible_views_to_stop {
+                    return Ok(StopReason::NoFeasibleGrasp { detail });
+                }
+                next = Next::View;
+                continue;
+            }
+            let depth = perception.depth.as_ref().map(|(d, c)| (d, *c));
+            let pick = match plan_pick(self.cell, self.scene, &input, depth, &q0, self.plan) {
+                Ok(p) => p,
+                Err(e) => {
+                    self.report.perception_failures += 1;
+                    perception_failures += 1;
+                    self.event("plan", format!("rejected input: {e}"));
+                    self.report.compute_time += t_compute.elapsed().as_secs_f64();
+                    if perception_failures >= self.settings.perception_failures_to_stop {
+                        return Ok(StopReason::PerceptionFailing {
+                            detail: e.to_string(),
+                        });
+                    }
+                    next = Next::View;
+                    continue;
+                }
+            };
+            perception_failures = 0;
+            let compute = t_compute.elapsed().as_secs_f64();
+            self.report.compute_time += compute;
+            match pick.motion {
+                PickMotion::Review { plan } => {
+                    self.report.reviews += 1;
+                    self.event("review", format!("re-view {}", review_attempt + 1));
+                    let n = plan.result.samples.len();
+                    self.io.execute(&plan.result.samples, 0..n)?;
+                    next = Next::PerceiveHere(review_attempt + 1);
+                }
+                PickMotion::None => {
+                    infeasible_views += 1;
+                    self.report.infeasible_views += 1;
+                    let detail = match pick.tried.last() {
+                        Some(_) => {
+                            let mut reasons: Vec<String> = Vec::new();
+                            for t in &pick.tried {
+                                let r = format!("{}: {}", t.grasp, t.reason);
+                                if !reasons.contains(&r) && reasons.len() < 4 {
+                                    reasons.push(r);
+                                }
+                            }
+                            format!("{} options tried: {}", pick.tried.len(), reasons.join("; "))
+                        }
+                        None => format!(
+                            "no candidate: {}",
+                            pick.grasps
+                                .rejected
+                                .iter()
+                                .map(|r| format!("{r:?}"))
+                                .take(3)
+                                .collect::<Vec<_>>()
+                                .join("; ")
+                        ),
+                    };
+                    self.event("plan", format!("nothing feasible: {detail}"));
+                    if infeasible_views >= self.settings.infeasible_views_to_stop {
+                        return Ok(StopReason::NoFeasibleGrasp { detail });
+                    }
+                    next = Next::View;
+                }
+                PickMotion::Grasp {
+                    candidate,
+                    variant,
+                    plan,
+                    ..
+                } => {
+                    infeasible_views = 0;
+                    let c = &pick.grasps.candidates[candidate];
+                    let p = c.base_T_object.translation.vector;
+                    let mut attempt = Attempt {
+                        index: attempt_index,
+                        object_id: c.object_id,
+                        grasp: c.grasp_name.clone(),
+                        variant,
+                        object_position: [p.x, p.y, p.z],
+                        start_time: self.io.time(),
+                        end_time: 0.0,
+                        reviews: review_attempt,
+                        outcome: PickOutcome::Missed,
+                        compute_time: compute,
+                        max_tracking_error: 0.0,
+                    };
+                    attempt.outcome = match self.execute_pick(&plan.result.samples, &mut attempt) {
+                        Ok(o) => o,
+                        Err(Stop::Io(e)) => {
+                            attempt.end_time = self.io.time();
+                            attempt.outcome = PickOutcome::Fault {
+                                detail: e.to_string(),
+                            };
+                            self.report.attempts.push(attempt);
+                            return Err(Stop::Io(e));
+                        }
+                        Err(e) => return Err(e),
+                    };
+                    attempt.end_time = self.io.time();
+                    if attempt.outcome != PickOutcome::Placed {
+                        self.avoid(&attempt);
+                    }
+                    self.event(
+                        "pick",
+                        format!("attempt {attempt_index}: {}", attempt.outcome.cause()),
+                    );
+                    self.report.attempts.push(attempt);
+                    next = Next::View;
+                }
+            }
+        }
+    }
+
+    /// Execute → Close → Lift (→ back to view, as planned) → Place → release.
+    fn execute_pick(
+        &mut self,
+        samples: &Trajectory,
+        attempt: &mut Attempt,
+    ) -> Result<PickOutcome, Stop> {
+        let n = samples.len();
+        // The grasp is the last sample of the near segment.
+        let grasp_end = samples
+            .phase
+            .iter()
+            .rposition(|p| *p == Phase::ApproachToGrasp)
+            .map(|k| k + 1)
+            .unwrap_or(n);
+        self.event("execute", format!("approach, {} samples", grasp_end));
+        let e = self.io.execute(samples, 0..grasp_end)?;
+        attempt.max_tracking_error = e.max_tracking_error;
+        self.event("close", String::new());
+        let sensor = self.io.grip()?;
+        self.event("lift", format!("gripper: {sensor:?}"));
+        let e = self.io.execute(samples, grasp_end..n)?;
+        attempt.max_tracking_error = attempt.max_tracking_error.max(e.max_tracking_error);
+        if sensor == GripSensor::Empty {
+            self.io.release()?;
+            return Ok(PickOutcome::Missed);
+        }
+        if e.lost_grip {
+            self.io.release()?;
+            return Ok(PickOutcome::Dropped {
+                during: "lift".into(),
+            });
+        }
+        self.event("place", String::new());
+        let place_q = self.settings.place_q.clone();
+        let e = self.joint_move(&place_q, Phase::ToPlace)?;
+        attempt.max_tracking_error = attempt.max_tracking_error.max(e.max_tracking_error);
+        if e.lost_grip {
+            self.io.release()?;
+            return Ok(PickOutcome::Dropped {
+                during: "transfer".into(),
+            });
+        }
+        let held = self.io.hold(self.settings.hold_at_place)?;
+        self.io.release()?;
+        Ok(match held {
+            GripSensor::Holding => PickOutcome::Placed,
+            GripSensor::Empty => PickOutcome::Dropped {
+                during: "hold".into(),
+            },
+        })
+    }
+
+    fn avoid(&mut self, attempt: &Attempt) {
+        let p = attempt.object_position;
+        let until = attempt.index + 1 + self.settings.avoid_for_attempts;
+        match self.avoided.iter_mut().find(|a| dist(&a.position, &p) < self.settings.avoid_radius) {
+            Some(a) => {
+                a.failures += 1;
+                a.position = p;
+                a.until_attempt = if a.failures > self.settings.max_retries_per_object {
+                    u32::MAX
+                } else {
+                    until
+                };
+            }
+            None => self.avoided.push(Avoided {
+                position: p,
+                failures: 1,
+                until_attempt: if self.settings.max_retries_per_object == 0 {
+                    u32::MAX
+                } else {
+                    until
+                },
+            }),
+        }
+    }
+
+    /// The perception input without the detections at avoided locations (estimated once here
+    /// to find where each object is), and how many were dropped.
+    fn without_avoided(
+        &self,
+        perception: &Perception,
+        attempt: u32,
+    ) -> Result<(PerceptionInput, usize), String> {
+        let active: Vec<&Avoided> = self
+            .avoided
+            .iter()
+            .filter(|a| a.until_attempt > attempt)
+            .collect();
+        if active.is_empty() {
+            return Ok((perception.input.clone(), 0));
+        }
+        let depth = perception.depth.as_ref().map(|(d, c)| (d, *c));
+        let cap = Capture::new(&perception.input, Some(&self.cell.robot), depth)
+            .map_err(|e| e.to_string())?;
+        let grasps = estimate_grasps(&self.cell.perception, &cap).map_err(|e| e.to_string())?;
+        let mut drop_ids = Vec::new();
+        for c in &grasps.candidates {
+            let p = c.base_T_object.translation.vector;
+            let p = [p.x, p.y, p.z];
+            if active
+                .iter()
+                .any(|a| dist(&a.position, &p) < self.settings.avoid_radius)
+            {
+                drop_ids.push(c.object_id);
+            }
+        }
+        let mut input = perception.input.clone();
+        let before = input.objects.len();
+        // Ids default to the index in `objects`: pin them before removing any.
+        for i in 0..before {
+            input.objects[i].id = Some(perception.input.object_id(i));
+        }
+        input
+            .objects
+            .retain(|d| !d.id.is_some_and(|id| drop_ids.contains(&id)));
+        let dropped = before - input.objects.len();
+        Ok((input, dropped))
+    }
+}
+
+fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (Vector3::from(*a) - Vector3::from(*b)).norm()
+}

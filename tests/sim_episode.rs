@@ -1,0 +1,104 @@
+//! Closed-loop episodes: the controller of `cell::controller` against the simulated cell.
+
+use pickcell::cell::{Cell, StopReason};
+use pickcell::sim::{run_episode, EpisodeReport, EpisodeSettings};
+
+fn short(seed: u64, objects: usize) -> EpisodeSettings {
+    let mut s = EpisodeSettings::new(seed, objects);
+    // Short holds keep CI fast; the success-rate runs use the seed's 10 s (benches/README.md).
+    s.grasp.hold_time = 1.0;
+    s
+}
+
+fn check_safe(r: &EpisodeReport) {
+    assert_eq!(
+        r.collisions, 0,
+        "robot–bin contacts: {:?}",
+        r.collision_events
+    );
+    assert_eq!(
+        r.limit_violations, 0,
+        "limit violations: {:?}",
+        r.first_limit_violation
+    );
+}
+
+fn episode_of(name: &str, seed: u64, objects: usize) -> EpisodeReport {
+    let cell = Cell::resolve(name).expect("built-in cell");
+    let r = run_episode(&cell, &short(seed, objects)).expect("episode runs");
+    eprintln!(
+        "{name}: {}/{} placed in {} attempts, {:.1} s simulated, RTF {:.1}, stop {:?}, failures {:?}",
+        r.placed, r.objects, r.attempts, r.sim_time, r.real_time_factor, r.stop, r.failures_by_cause
+    );
+    r
+}
+
+#[test]
+fn aubo_bobbins_short_episode_picks_and_never_collides() {
+    let r = episode_of("aubo_i3_bobbins", 1, 3);
+    check_safe(&r);
+    assert!(r.placed >= 1, "nothing placed: {r:?}");
+    check_stop_matches_truth(&r);
+}
+
+#[test]
+fn panda_auto_parts_short_episode_picks_and_never_collides() {
+    let r = episode_of("panda_auto_parts", 2, 2);
+    check_safe(&r);
+    check_stop_matches_truth(&r);
+    assert!(r.placed >= 1, "nothing placed: {r:?}");
+}
+
+#[test]
+fn denso_usb_packs_short_episode_picks_and_never_collides() {
+    let r = episode_of("denso_vs6556_usb_packs", 3, 3);
+    check_safe(&r);
+    check_stop_matches_truth(&r);
+    assert!(r.placed >= 1, "nothing placed: {r:?}");
+}
+
+/// "The bin is empty" must be true when the controller says so.
+fn check_stop_matches_truth(r: &EpisodeReport) {
+    assert!(r.placed + r.remaining_in_bin <= r.objects);
+    if r.stop == StopReason::BinEmpty {
+        assert_eq!(r.remaining_in_bin, 0, "stopped as empty with objects left: {r:?}");
+    }
+}
+
+#[test]
+fn same_seed_same_report() {
+    let cell = Cell::resolve("aubo_i3_bobbins").expect("built-in cell");
+    let s = short(7, 2);
+    let strip = |r: EpisodeReport| {
+        let mut v = serde_json::to_value(&r).expect("report serialises");
+        for key in ["wall_time", "real_time_factor", "compute_time_per_pick"] {
+            v.as_object_mut().map(|o| o.remove(key));
+        }
+        for a in v["attempts_detail"].as_array_mut().into_iter().flatten() {
+            a.as_object_mut().map(|o| o.remove("compute_time"));
+        }
+        v
+    };
+    let a = strip(run_episode(&cell, &s).expect("episode runs"));
+    let b = strip(run_episode(&cell, &s).expect("episode runs"));
+    assert_eq!(a, b);
+    let c = strip(run_episode(&cell, &short(8, 2)).expect("episode runs"));
+    assert_ne!(a, c, "a different seed should give a different episode");
+}
+
+/// The multibody arm stands where the cell puts it (regression: rapier's multibody forward
+/// kinematics used to drop the loader's shift to `world_T_base`).
+#[test]
+fn multibody_arm_stands_at_world_T_base() {
+    use pickcell::sim::perceive::{arm_for_cell, world_for_cell};
+    use pickcell::sim::{ArmSettings, WorldSettings};
+    let cell = Cell::resolve("aubo_i3_bobbins").expect("built-in cell");
+    assert!(cell.world_T_base.translation.vector.norm() > 0.5);
+    let mut world = world_for_cell(&cell, WorldSettings::default()).expect("world");
+    let q = cell.view_configurations[0].clone();
+    let arm = arm_for_cell(&mut world, &cell, &q, &ArmSettings::default()).expect("arm");
+    let want = cell.world_T_base * cell.base_T_flange(&q).expect("fk");
+    let got = arm.flange_pose(&world);
+    let err = (want.translation.vector - got.translation.vector).norm();
+    assert!(err < 1e-4, "flange {err} m away from world_T_base * FK");
+}
