@@ -14,6 +14,11 @@
 //!   points. Target: < 2 µs.
 //! - `sweep/approach_10cm`: the gripper swept 10 cm down into the bin (shape casts and the
 //!   exact minimum distance along the line).
+//! - `alternatives/aubo_bobbin_at_wall`: the grasp-alternative search of `plan_pick` for a
+//!   bobbin whose flanges are 5 mm from a wall in the AUBO cell (built-in `aubo_i3_bobbins`):
+//!   every alternative (rotations about the bobbin axis, tilts, each with its 180° flip) checked
+//!   at the grasp pose, tool and camera against walls, floor and a neighbouring bobbin, each
+//!   family with its own margin.
 
 #![allow(non_snake_case)]
 
@@ -218,6 +223,77 @@ fn benches(c: &mut Criterion) {
             sweep_tool(&sc.tool, black_box(&start), &end, &[&sc.obstacles], &ss).expect("sweep")
         })
     });
+    g.finish();
+
+    alternatives(c);
+}
+
+fn alternatives(c: &mut Criterion) {
+    use pickcell::cell::scene::{clearance_groups, GroupSets};
+    use pickcell::cell::{collision_scene, Cell};
+    use pickcell::collision::{
+        rank_grasp_alternatives_grouped, AlternativeSettings, ApproachLimit, GraspSymmetry,
+    };
+    let cell = Cell::resolve("aubo_i3_bobbins").expect("built-in cell");
+    let scene = collision_scene(&cell).expect("scene");
+    let bin = cell.config.bin.world_T_bin;
+    // Bobbin along the +x wall (axis along y, 16 mm above the floor, flanges 5 mm from the
+    // wall), fingers closing across the axis towards the wall, approach straight down.
+    let x = 0.5 * cell.config.bin.inner_size[0] - 0.005 - 0.016;
+    let axis_point = bin * nalgebra::Point3::new(x, 0.0, 0.016);
+    let world_T_grasp = pose(axis_point.x, axis_point.y, axis_point.z, down());
+    // A neighbouring bobbin lying across, 6 cm away.
+    let mut neighbour = Vec::new();
+    for (k, s) in cell.config.object.shape.iter().enumerate() {
+        let place = bin * pose(x - 0.12, 0.0, 0.016, UnitQuaternion::identity());
+        neighbour.push(NamedPrimitive::new(
+            format!("object_1.shape{k}"),
+            place * s.object_T_shape,
+            pickcell::collision::Primitive::from_link_geometry("bobbin", &s.geometry)
+                .expect("primitive"),
+        ));
+    }
+    let neighbours = ObstacleSet::from_primitives(&neighbour).expect("neighbours");
+    let sets = GroupSets::new(&scene, &neighbours);
+    let groups = clearance_groups(&scene, &neighbours, &sets);
+    let cfg = &scene.settings;
+    let settings = AlternativeSettings {
+        margin: cfg.margin,
+        axial_step: cfg.axial_step,
+        tilt_step: cfg.tilt_step,
+        max_tilt: cfg.max_tilt,
+        stop_at_first_clear: false,
+        flip_each: true,
+        approach_limit: Some(ApproachLimit {
+            down: -Vector3::z(),
+            max_angle: cell.perception.filters.max_approach_tilt,
+        }),
+    };
+    let symmetry = GraspSymmetry::Axial {
+        point: axis_point.coords,
+        axis: bin.rotation * Vector3::y(),
+    };
+    let run = || {
+        rank_grasp_alternatives_grouped(
+            black_box(&world_T_grasp),
+            &[],
+            &symmetry,
+            &groups,
+            true,
+            &settings,
+        )
+        .expect("alternatives")
+    };
+    let r = run();
+    eprintln!(
+        "aubo_bobbin_at_wall: {} poses checked ({} clear, first clear: {:?}), {} skipped",
+        r.tried.len(),
+        r.tried.iter().filter(|t| t.clear).count(),
+        r.chosen.map(|i| r.tried[i].kind.describe()),
+        r.skipped.len()
+    );
+    let mut g = c.benchmark_group("alternatives");
+    g.bench_function("aubo_bobbin_at_wall", |b| b.iter(run));
     g.finish();
 }
 

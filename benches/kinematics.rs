@@ -2,7 +2,8 @@
 //! the `k` crate on the same URDF in the same run. `cargo bench --bench kinematics`.
 //! Before the criterion groups it runs the IK sweep of the target (10 000 random
 //! reachable targets per robot from the mid-range seed) and prints success rate and latency
-//! percentiles.
+//! percentiles, then the best-of-batches times of ours against k (steadier under load than the
+//! criterion means).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use k::nalgebra as na30;
@@ -115,8 +116,26 @@ fn ik_sweep() {
     }
 }
 
-fn benches(c: &mut Criterion) {
-    ik_sweep();
+/// Best of `BATCHES` timed batches of `CALLS` calls, in ns per call. Another process taking
+/// the core only lengthens some batches, so the minimum moves much less with machine load than
+/// criterion's mean does.
+fn best_ns(mut op: impl FnMut(usize)) -> f64 {
+    const BATCHES: usize = 200;
+    const CALLS: usize = 500;
+    let mut best = f64::INFINITY;
+    for _ in 0..BATCHES {
+        let t0 = Instant::now();
+        for i in 0..CALLS {
+            op(i);
+        }
+        best = best.min(t0.elapsed().as_secs_f64() * 1e9 / CALLS as f64);
+    }
+    best
+}
+
+/// Ours against k with `best_ns`, printed before the criterion groups.
+fn best_of_batches() {
+    println!("best of 200 batches x 500 calls, ns per call (ours / k = ratio):");
     for b in &BUILTIN_ROBOTS {
         let model = b.load().expect("built-in loads");
         let karm = KArm::new(b.urdf, b.base, b.flange);
@@ -133,17 +152,89 @@ fn benches(c: &mut Criterion) {
                     .to_pose()
             })
             .collect();
-        let k_targets: Vec<na30::Isometry3<f64>> = targets
-            .iter()
-            .map(|p| {
-                let t = p.translation.vector;
-                let r = p.rotation;
-                na30::Isometry3::from_parts(
-                    na30::Translation3::new(t.x, t.y, t.z),
-                    na30::UnitQuaternion::new_normalize(na30::Quaternion::new(r.w, r.i, r.j, r.k)),
+        let k_targets: Vec<_> = targets.iter().map(to_k_pose).collect();
+        let settings = ClikSettings::default();
+        let mut qdot = vec![0.0; model.dof()];
+        let n = qs.len();
+        let fk = best_ns(|i| {
+            black_box(
+                forward_kinematics(&model, &mut data, black_box(&qs[i % n]))
+                    .map(|r| r.t.x)
+                    .ok(),
+            );
+        });
+        let k_fk = best_ns(|i| {
+            karm.arm
+                .set_joint_positions_unchecked(black_box(&qs[i % n]));
+            black_box(karm.arm.end_transform());
+        });
+        let jac = best_ns(|i| {
+            black_box(jacobian(&model, &mut data, black_box(&qs[i % n])).ok());
+            black_box(data.jacobian_columns()[0][0]);
+        });
+        let k_jac = best_ns(|i| {
+            karm.arm
+                .set_joint_positions_unchecked(black_box(&qs[i % n]));
+            karm.arm.update_transforms();
+            black_box(k::jacobian(&karm.arm));
+        });
+        let clik = best_ns(|i| {
+            let t = Target::pose(&targets[i % n]);
+            black_box(
+                clik_step(
+                    &model,
+                    &mut ws,
+                    black_box(&qs[i % n]),
+                    &t,
+                    &settings,
+                    &mut qdot,
                 )
+                .ok(),
+            );
+        });
+        let k_clik = best_ns(|i| {
+            k_clik_step(&karm, black_box(&qs[i % n]), &k_targets[i % n], &mut qdot);
+            black_box(qdot[0]);
+        });
+        println!(
+            "  {:8} fk {fk:.1} / {k_fk:.1} = {:.3}, jacobian {jac:.1} / {k_jac:.1} = {:.3}, clik_step {clik:.1} / {k_clik:.1} = {:.3}",
+            b.name,
+            fk / k_fk,
+            jac / k_jac,
+            clik / k_clik
+        );
+    }
+}
+
+fn to_k_pose(p: &pickcell::spatial::Pose) -> na30::Isometry3<f64> {
+    let t = p.translation.vector;
+    let r = p.rotation;
+    na30::Isometry3::from_parts(
+        na30::Translation3::new(t.x, t.y, t.z),
+        na30::UnitQuaternion::new_normalize(na30::Quaternion::new(r.w, r.i, r.j, r.k)),
+    )
+}
+
+fn benches(c: &mut Criterion) {
+    ik_sweep();
+    best_of_batches();
+    for b in &BUILTIN_ROBOTS {
+        let model = b.load().expect("built-in loads");
+        let karm = KArm::new(b.urdf, b.base, b.flange);
+        let mut data = Data::new(&model);
+        let mut ws = Workspace::new(&model);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let qs: Vec<Vec<f64>> = (0..64).map(|_| random_q(&model, &mut rng)).collect();
+        let targets: Vec<_> = qs
+            .iter()
+            .map(|q| {
+                let dq: Vec<f64> = q.iter().map(|v| v + 0.01).collect();
+                forward_kinematics(&model, &mut data, &dq)
+                    .expect("dof")
+                    .to_pose()
             })
             .collect();
+        let k_targets: Vec<na30::Isometry3<f64>> = targets.iter().map(to_k_pose).collect();
         let mut g = c.benchmark_group(b.name);
         let mut i = 0usize;
         g.bench_function("fk", |bn| {

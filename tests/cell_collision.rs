@@ -1,5 +1,7 @@
 //! The seed cells' collision scenes: view poses are clear, and a motion driven through the bin
-//! wall is caught by the same check `pickcell plan` gates on.
+//! wall is caught by the same check `pickcell plan` gates on; the approach sweep catches what
+//! the grasp-pose check cannot.
+#![allow(non_snake_case)]
 
 use pickcell::cell::{collision_scene, Cell, CellScene};
 use pickcell::collision::{
@@ -89,4 +91,61 @@ fn a_tool_driven_into_the_bin_floor_is_caught() {
         let e = r.first_collision.unwrap();
         assert!(e.time > 0.0 && e.time <= 1.0, "{name}: {e:?}");
     }
+}
+
+#[test]
+fn the_approach_sweep_catches_what_the_grasp_pose_check_cannot() {
+    // A straight-down grasp in the middle of the AUBO box, and a neighbouring object's shape
+    // hanging on the approach axis 8.5 cm above it: clear of the tool at the grasp pose and at the
+    // approach point (10 cm above), but in the way of the approach and the retreat between them.
+    use nalgebra::{Translation3, UnitQuaternion};
+    use pickcell::cell::{check_grasp_motion, plan_settings};
+    use pickcell::collision::{NamedPrimitive, ObstacleSet, Primitive};
+    use pickcell::spatial::Pose;
+    use pickcell::trajectory::{plan_grasp, AfterLift};
+    let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let scene = collision_scene(&cell).unwrap();
+    let q0 = cell.view_configurations[0].clone();
+    let base_T_grasp = cell.top_down_pose_in_bin(0.0, 0.0, 0.02);
+    let after = AfterLift::ToView(cell.base_T_tcp(&q0).unwrap());
+    let settings = plan_settings(&cell).unwrap();
+    let plan = plan_grasp(&cell.robot, &q0, &base_T_grasp, &after, &settings).unwrap();
+    assert!(plan.is_ok(), "{}", plan.result.status.describe());
+
+    let clear = check_grasp_motion(&cell, &scene, &plan, &ObstacleSet::new()).unwrap();
+    assert!(clear.clear, "{}", clear.describe());
+    assert!(clear.sweeps.iter().all(|s| !s.report.collides));
+
+    let world_T_grasp = cell.world_T_base * base_T_grasp;
+    let above = world_T_grasp.translation.vector + nalgebra::Vector3::new(0.0, 0.0, 0.085);
+    let hanging = NamedPrimitive::new(
+        "object_9.shape0",
+        Pose::from_parts(Translation3::from(above), UnitQuaternion::identity()),
+        Primitive::Sphere { radius: 0.005 },
+    );
+    let neighbours = ObstacleSet::from_primitives(&[hanging]).unwrap();
+    let m = check_grasp_motion(&cell, &scene, &plan, &neighbours).unwrap();
+    let g = m.grasp_pose.as_ref().unwrap();
+    assert!(!g.collides, "the grasp pose itself is clear: {g:?}");
+    assert!(!m.clear);
+    let hit = m
+        .sweeps
+        .iter()
+        .find(|s| s.report.collides)
+        .expect("a sweep collides");
+    assert_eq!(hit.segment, "approach");
+    assert_eq!(hit.pairs, "tool vs neighbours");
+    let toi = hit.report.time_of_impact.unwrap();
+    assert!(toi > 0.0 && toi < 1.0, "{:?}", hit.report);
+    assert_eq!(hit.report.impact.as_ref().unwrap().b, "object_9.shape0");
+    assert!(m
+        .sweeps
+        .iter()
+        .any(|s| s.segment == "retreat" && s.report.collides));
+    assert!(
+        m.describe().starts_with("approach sweep"),
+        "{}",
+        m.describe()
+    );
+    assert!(m.neighbours == vec!["object_9.shape0".to_string()]);
 }

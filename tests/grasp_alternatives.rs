@@ -27,8 +27,8 @@ fn in_bin(cell: &Cell, objects: &[(f64, f64, f64, f64)]) -> Vec<Pose> {
         .collect()
 }
 
-/// Synthetic perception of `world_T_objects` from the first view pose, with the detection
-/// scores set so that object i ranks i-th (score-ordered cells), then `plan_pick`.
+/// Synthetic perception (seeded noise) of `world_T_objects` from the first view pose, with the
+/// detection scores set so that object i ranks i-th in score-ordered cells, then `plan_pick`.
 fn pick(cell: &Cell, world_T_objects: &[Pose], seed: u64) -> PickPlan {
     let scene = collision_scene(cell).unwrap();
     let q0 = cell.view_configurations[0].clone();
@@ -46,71 +46,375 @@ fn pick(cell: &Cell, world_T_objects: &[Pose], seed: u64) -> PickPlan {
     plan_pick(cell, &scene, &cap.input, depth, &q0, &settings).unwrap()
 }
 
-fn dump(p: &PickPlan) {
-    eprintln!("cam {:?}", p.grasps.base_T_cam.translation.vector);
-    for c in &p.grasps.candidates {
-        eprintln!("candidate obj {} {} tilt {:.1}° at {:?} z {:?}", c.object_id, c.grasp_name, c.approach_tilt.to_degrees(), c.base_T_grasp.translation.vector, c.base_T_grasp.rotation * Vector3::z());
-    }
-    for a in &p.alternatives {
-        for t in &a.report.tried { eprintln!("  alt {:?} clear {} {:?}", t.kind, t.clear, t.rejection); }
-    }
-    for r in &p.grasps.rejected {
-        eprintln!("rejected {r:?}");
-    }
-    for t in &p.tried {
-        eprintln!("tried {t:?}");
-    }
-    if let PickMotion::Grasp { candidate, alternative, .. } = &p.motion {
-        eprintln!("chosen candidate {candidate} {alternative:?}");
-    }
-    if let Some(c) = &p.collision {
-        eprintln!("collision min {:.4} {:?}", c.min_distance, c.closest.as_ref().map(|p| (&p.a, &p.b)));
-    }
-}
-
-/// The AUBO bobbin cell with a second view pose: the camera 0.30 m above the bin floor, over a
-/// point 17 mm from the +x wall (so a bobbin there is seen from straight above).
-fn aubo_with_wall_view(extra: &str) -> Cell {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/cell_configs/aubo_i3_bobbins.toml"
+fn seed_text(name: &str) -> String {
+    std::fs::read_to_string(format!(
+        "{}/cell_configs/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
     ))
-    .unwrap();
-    let view = "[[view_poses]]\nname = \"above_wall\"\nbase_T_tcp = { position = [0.523, -0.07, 0.20], quaternion_xyzw = [1.0, 0.0, 0.0, 0.0] }\n\n[motion]";
-    let text = text.replacen("[motion]", view, 1) + extra;
-    Cell::new(CellConfig::from_str_in(&text, "test", None).unwrap()).unwrap()
+    .unwrap()
 }
 
-fn pick_from(cell: &Cell, q0: &[f64], world_T_objects: &[Pose], seed: u64) -> PickPlan {
-    let scene = collision_scene(cell).unwrap();
-    let s = SyntheticSettings {
-        seed,
-        ..SyntheticSettings::default()
-    };
-    let mut cap = cell.synthetic_capture(q0, world_T_objects, &s).unwrap();
-    for d in &mut cap.input.objects {
-        let id = d.id.unwrap_or(0) as f64;
-        d.score = 0.99 - 0.05 * id;
+fn cell_from(text: &str) -> Cell {
+    Cell::new(CellConfig::from_str_in(text, "test", None).unwrap()).unwrap()
+}
+
+fn problems_of(text: &str) -> Vec<String> {
+    match CellConfig::from_str_in(text, "test", None) {
+        Ok(_) => vec![],
+        Err(e) => e.problems,
     }
-    let settings = plan_settings(cell).unwrap();
-    let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
-    plan_pick(cell, &scene, &cap.input, depth, q0, &settings).unwrap()
+}
+
+/// The chosen motion's checks all keep their margins: every trajectory run, the grasp pose and
+/// every sweep.
+fn assert_margins_kept(p: &PickPlan, what: &str) {
+    let c = p
+        .collision
+        .as_ref()
+        .expect("a chosen motion has its collision check");
+    assert!(c.clear, "{what}: {}", c.describe());
+    for r in &c.runs {
+        assert!(r.report.first_collision.is_none(), "{what}: {:?}", r.report);
+        assert!(
+            r.report.min_distance >= c.settings.margin,
+            "{what}: {:?}",
+            r.report.closest
+        );
+    }
+    let g = c.grasp_pose.as_ref().expect("the grasp pose is checked");
+    assert!(!g.collides && g.min_distance >= g.margin, "{what}: {g:?}");
+    assert_eq!(c.sweeps.len() % 2, 0, "{what}: approach and retreat");
+    assert!(c.sweeps.iter().any(|s| s.segment == "approach"));
+    assert!(c.sweeps.iter().any(|s| s.segment == "retreat"));
+    for s in &c.sweeps {
+        assert!(
+            !s.report.collides && s.report.min_distance >= s.report.margin,
+            "{what}: {} {}: {:?}",
+            s.segment,
+            s.pairs,
+            s.report
+        );
+    }
+    assert!(c.min_distance.is_finite() && c.closest.is_some());
+}
+
+/// A bobbin lying along the +x wall of the AUBO box, its flanges 5 mm from the wall: fingers
+/// closing across its axis reach across the wall.
+fn bobbin_at_wall(cell: &Cell) -> Vec<Pose> {
+    let x = 0.5 * cell.config.bin.inner_size[0] - 0.005 - 0.016;
+    in_bin(cell, &[(x, 0.0, 0.016, FRAC_PI_2)])
 }
 
 #[test]
-fn explore_wall() {
-    let cell = aubo_with_wall_view("");
-    for (v, x, seed) in [(0, 0.143, 1), (0, 0.141, 2), (1, 0.143, 2), (1, 0.143, 3), (1, 0.120, 1), (0, 0.130, 1)] {
-        let q0 = cell.view_configurations[v].clone();
-        let objs = in_bin(&cell, &[(x, 0.0, 0.016, FRAC_PI_2)]);
-        let p = pick_from(&cell, &q0, &objs, seed);
-        let c = &p.grasps.candidates;
-        let truth = cell.base_T_world() * objs[0];
-        eprintln!("view {v} x {x} seed {seed}: {} candidates; truth axis {:?}", c.len(), truth.rotation * Vector3::x());
-        if let Some(c) = c.first() {
-            eprintln!("   tilt {:.1}° axis {:?} pos err {:.4}", c.approach_tilt.to_degrees(), c.base_T_object.rotation * Vector3::x(), (c.base_T_object.translation.vector - truth.translation.vector).norm());
-        }
-        for t in p.tried.iter().take(3) { eprintln!("   {} {} {}", t.grasp, t.stage, t.reason); }
-        match &p.motion { PickMotion::Grasp { alternative, .. } => eprintln!("   CHOSEN {alternative:?}"), _ => eprintln!("   none") }
+fn a_grasp_with_the_fingers_across_a_wall_is_turned_into_a_clear_one_that_plans() {
+    let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let objects = bobbin_at_wall(&cell);
+    // Seeds whose detected approach puts the wall-side finger within the margin of the wall.
+    for seed in [0, 2, 3] {
+        let p = pick(&cell, &objects, seed);
+        let first = &p.tried[0];
+        assert_eq!(first.variant, "as_detected", "seed {seed}: {first:?}");
+        assert_eq!(first.stage, "grasp_pose", "seed {seed}: {first:?}");
+        assert!(
+            first.reason.contains("bin.wall_x_plus") && first.reason.contains("gripper."),
+            "seed {seed}: {first:?}"
+        );
+        let alts = &p.alternatives[0];
+        let base = &alts.report.tried[0];
+        assert_eq!(base.kind, AlternativeKind::Base);
+        assert!(base.check.collides && base.check.min_distance < base.check.margin);
+        assert_eq!(base.check.closest.as_ref().unwrap().b, "bin.wall_x_plus");
+        let PickMotion::Grasp {
+            candidate,
+            alternative,
+            plan,
+            base_T_grasp,
+            ..
+        } = &p.motion
+        else {
+            panic!("seed {seed}: nothing planned: {:#?}", p.tried);
+        };
+        assert_eq!(*candidate, 0, "seed {seed}");
+        let turned = |k: &AlternativeKind| {
+            matches!(
+                k,
+                AlternativeKind::AxialRotation { .. } | AlternativeKind::Tilt { .. }
+            )
+        };
+        let ok = match alternative {
+            AlternativeKind::Flipped { of } => turned(of),
+            k => turned(k),
+        };
+        assert!(ok, "seed {seed}: rotated or tilted, got {alternative:?}");
+        assert!(plan.is_ok(), "seed {seed}");
+        // The pose planned is the alternative that was used, and it is clear of the wall.
+        let used = &alts.report.tried[alts.used.unwrap()];
+        assert_eq!(&used.kind, alternative);
+        let planned = cell.world_T_base * base_T_grasp;
+        assert!((planned.translation.vector - used.world_T_grasp.translation.vector).norm() < 1e-9);
+        assert!(
+            used.clear && used.check.min_distance >= used.check.margin,
+            "{used:?}"
+        );
+        // The grasp point stays on the bobbin axis: the fingers still close on the tube.
+        let detected = p.grasps.candidates[0].base_T_grasp.translation.vector;
+        assert!((base_T_grasp.translation.vector - detected).norm() < 1e-9);
+        // Everything tried before it was rejected with a reason.
+        assert!(p.tried.iter().all(|t| !t.reason.is_empty()));
+        assert_margins_kept(&p, &format!("seed {seed}"));
     }
+}
+
+#[test]
+fn larger_margins_are_respected_by_the_alternatives() {
+    let text = seed_text("aubo_i3_bobbins");
+    assert!(text.contains("\nmargin = 0.005\n"));
+    let cell = cell_from(&text);
+    let objects = bobbin_at_wall(&cell);
+    let p5 = pick(&cell, &objects, 2);
+    assert!(p5.ok());
+    let rejected = |p: &PickPlan| p.tried.iter().filter(|t| t.stage == "grasp_pose").count();
+    let mut previous = rejected(&p5);
+    for margin in [0.008, 0.012] {
+        let cell =
+            cell_from(&text.replace("\nmargin = 0.005\n", &format!("\nmargin = {margin}\n")));
+        assert_eq!(cell.config.collision.margin, margin);
+        let p = pick(&cell, &objects, 2);
+        // Every pose rejected against a wall was closer than this margin; every clear one is not.
+        for t in &p.alternatives[0].report.tried {
+            let pair = t.check.closest.as_ref().unwrap();
+            if !t.clear && pair.b.starts_with("bin.wall") {
+                assert!(
+                    t.check.min_distance < margin && t.check.margin == margin,
+                    "{t:?}"
+                );
+            }
+            if t.clear {
+                assert!(t.check.min_distance >= t.check.margin, "{t:?}");
+            }
+        }
+        if p.ok() {
+            assert_margins_kept(&p, &format!("margin {margin}"));
+            assert_eq!(p.collision.as_ref().unwrap().margin, margin);
+        } else {
+            assert!(p.tried.iter().all(|t| !t.reason.is_empty()));
+        }
+        // A wider margin never rejects fewer poses before any motion is planned.
+        let n = rejected(&p);
+        assert!(
+            n >= previous,
+            "margin {margin}: {n} rejected, {previous} before"
+        );
+        previous = n;
+    }
+    assert!(previous > rejected(&p5), "{previous} vs {}", rejected(&p5));
+}
+
+#[test]
+fn a_neighbour_under_a_finger_forces_another_grasp() {
+    // Panda cell: cover 0 with its left pin under the camera (so pin_left is its grasp); cover 1
+    // beside it, turned 90°, its front pin standing where cover 0's left finger would go.
+    let cell = Cell::resolve("panda_auto_parts").unwrap();
+    let alone = in_bin(&cell, &[(0.055, -0.025, 0.006, 0.0)]);
+    let both = in_bin(
+        &cell,
+        &[(0.055, -0.025, 0.006, 0.0), (-0.076, 0.0, 0.006, FRAC_PI_2)],
+    );
+    let p = pick(&cell, &alone, 1);
+    assert_eq!(p.grasps.candidates[0].grasp_name, "pin_left");
+    assert!(
+        matches!(
+            &p.motion,
+            PickMotion::Grasp {
+                alternative: AlternativeKind::Base,
+                ..
+            }
+        ),
+        "alone, the detected grasp plans: {:#?}",
+        p.tried
+    );
+
+    let p = pick(&cell, &both, 1);
+    let c = &p.grasps.candidates;
+    assert_eq!((c[0].object_id, c[0].grasp_name.as_str()), (0, "pin_left"));
+    let alts = &p.alternatives[0];
+    assert!(alts.neighbours.iter().all(|n| n.starts_with("object_1.")));
+    assert_eq!(alts.neighbours.len(), cell.config.object.shape.len());
+    let base = &alts.report.tried[0];
+    assert!(base.check.collides, "{base:?}");
+    let pair = base.check.closest.as_ref().unwrap();
+    assert!(pair.a.starts_with("gripper.finger"), "{pair:?}");
+    assert_eq!(pair.b, "object_1.shape3", "cover 1's front pin: {pair:?}");
+    assert_eq!(base.check.margin, cell.config.collision.neighbour_margin);
+    assert_eq!(p.tried[0].stage, "grasp_pose");
+    assert!(
+        p.tried[0].reason.contains("object_1.shape3"),
+        "{:?}",
+        p.tried[0]
+    );
+    let PickMotion::Grasp {
+        candidate,
+        alternative,
+        ..
+    } = &p.motion
+    else {
+        panic!("nothing planned: {:#?}", p.tried);
+    };
+    assert_eq!(
+        *candidate, 0,
+        "an alternative of the same cover: {:#?}",
+        p.tried
+    );
+    assert!(
+        !matches!(alternative, AlternativeKind::Base | AlternativeKind::Flip),
+        "{alternative:?}"
+    );
+    assert_margins_kept(&p, "neighbour");
+    let check = p.collision.as_ref().unwrap();
+    assert!(check.neighbours.iter().any(|n| n == "object_1.shape3"));
+}
+
+#[test]
+fn alternatives_and_plans_are_deterministic() {
+    let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let objects = bobbin_at_wall(&cell);
+    let a = pick(&cell, &objects, 2);
+    let b = pick(&cell, &objects, 2);
+    assert_eq!(
+        serde_json::to_string(&a.alternatives).unwrap(),
+        serde_json::to_string(&b.alternatives).unwrap()
+    );
+    assert_eq!(
+        serde_json::to_string(&a.tried).unwrap(),
+        serde_json::to_string(&b.tried).unwrap()
+    );
+}
+
+#[test]
+fn obstacles_collision_and_camera_body_keys_parse() {
+    let aubo = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let c = &aubo.config;
+    assert_eq!(c.obstacles.len(), 1);
+    let table = &c.obstacles[0];
+    assert_eq!(table.name, "table");
+    assert_eq!(table.allowed_contacts, vec!["base_link".to_string()]);
+    // The table top is the plane the base stands on and the box's underside.
+    let top = table.world_T_obstacle.translation.z
+        + match table.shape {
+            pickcell::model::ShapeGeometry::Box { size } => 0.5 * size[2],
+            _ => panic!("a box"),
+        };
+    assert!((top - aubo.world_T_base.translation.z).abs() < 1e-12);
+    assert!((top - (c.bin.world_T_bin.translation.z - c.bin.floor_thickness)).abs() < 1e-12);
+    assert_eq!(c.camera.body_size, Some([0.090, 0.025, 0.025]));
+    assert!((c.collision.max_tilt - 30f64.to_radians()).abs() < 1e-4);
+    let scene = collision_scene(&aubo).unwrap();
+    assert!(scene.obstacles.names().contains(&"table"));
+    assert!(!scene.above_floor.names().contains(&"bin.floor"));
+    assert_eq!(scene.floor.names(), vec!["bin.floor"]);
+    assert!(scene.camera.is_some());
+    assert_eq!(
+        scene.allowed_contacts,
+        vec![("base_link".to_string(), "table".to_string())]
+    );
+
+    // Without [collision] and [[obstacles]] a config still parses, with the defaults.
+    let bare = seed_text("panda_auto_parts");
+    let start = bare.find("[[obstacles]]").unwrap();
+    let end = bare.find("[[view_poses]]").unwrap();
+    let bare = format!("{}{}", &bare[..start], &bare[end..]);
+    let cfg = CellConfig::from_str_in(&bare, "test", None).unwrap();
+    assert!(cfg.obstacles.is_empty());
+    assert_eq!(
+        cfg.collision,
+        pickcell::cell::config::CollisionConfig::default()
+    );
+    // An eye-in-hand camera without body_size gets the D435 housing.
+    assert_eq!(
+        cfg.camera.body_size,
+        Some(pickcell::cell::config::DEFAULT_CAMERA_BODY_SIZE)
+    );
+
+    // A fixed camera's housing is a static obstacle; the mount is in [[obstacles]].
+    let denso = Cell::resolve("denso_vs6556_usb_packs").unwrap();
+    let scene = collision_scene(&denso).unwrap();
+    for n in ["camera.body", "camera_post", "camera_beam", "table"] {
+        assert!(scene.obstacles.names().contains(&n), "{n}");
+    }
+    assert!(scene.camera.is_none());
+    let mut cfg = denso.config.clone();
+    cfg.camera.body_size = None;
+    let scene = collision_scene(&Cell::new(cfg).unwrap()).unwrap();
+    assert!(!scene.obstacles.names().contains(&"camera.body"));
+}
+
+#[test]
+fn errors_of_the_new_keys_name_their_key_paths() {
+    let text = seed_text("aubo_i3_bobbins")
+        .replace("max_motion_plans = 6", "max_motion_plans = 6\nmax_tries = 3")
+        .replace("tilt_step = 0.0873", "tilt_step = \"small\"")
+        .replace("\nmargin = 0.005\n", "\nmargin = -0.005\n")
+        .replace("max_tilt = 0.5236", "max_tilt = 1.6")
+        .replace("body_size = [0.090, 0.025, 0.025]", "body_size = [0.090, 0.0, 0.025]")
+        .replace("name = \"table\"", "name = \"table\"\ncolour = \"grey\"")
+        + "\n[[obstacles]]\nworld_T_obstacle = { position = [0.0, 0.0, 0.0], quaternion_xyzw = [0.0, 0.0, 0.0, 1.0] }\ntype = \"cone\"\nradius = 0.1\n"
+        + "\n[[obstacles]]\nname = \"bin.floor\"\ntype = \"sphere\"\nradius = 0.1\n";
+    let p = problems_of(&text);
+    eprintln!("{p:#?}");
+    // Parse errors come first (the semantic checks run on a config that parsed).
+    for e in [
+        "collision.max_tries: unknown key",
+        "collision.tilt_step:",
+        "obstacles[0].colour: unknown key",
+        "obstacles[1].name: missing",
+        "obstacles[1]: unknown variant `cone`",
+        "obstacles[2].world_T_obstacle: missing",
+    ] {
+        assert!(
+            p.iter().any(|m| m.starts_with(e)),
+            "missing '{e}' in {p:#?}"
+        );
+    }
+    assert_eq!(p.len(), 6, "{p:#?}");
+
+    let text = seed_text("aubo_i3_bobbins")
+        .replace("\nmargin = 0.005\n", "\nmargin = -0.005\n")
+        .replace("max_tilt = 0.5236", "max_tilt = 1.6")
+        .replace("max_motion_plans = 6", "max_motion_plans = 0")
+        .replace("body_size = [0.090, 0.025, 0.025]", "body_size = [0.090, 0.0, 0.025]")
+        .replace("size = [1.0, 0.8, 0.04]", "size = [1.0, -0.8, 0.04]")
+        + "\n[[obstacles]]\nname = \"bin.floor\"\nworld_T_obstacle = { position = [0.0, 0.0, 0.0], quaternion_xyzw = [0.0, 0.0, 0.0, 1.0] }\ntype = \"sphere\"\nradius = 0.1\n"
+        + "\n[[obstacles]]\nname = \"table\"\nworld_T_obstacle = { position = [0.0, 0.0, 0.0], quaternion_xyzw = [0.0, 0.0, 0.0, 1.0] }\ntype = \"cylinder\"\nradius = 0.1\nlength = 0.0\n";
+    let p = problems_of(&text);
+    eprintln!("{p:#?}");
+    for e in [
+        "collision.margin: must be positive",
+        "collision.max_tilt: must be in [0, pi/2)",
+        "collision.max_motion_plans: must be at least 1",
+        "camera.body_size: sizes must be positive",
+        "obstacles[0].size[1]: must be positive",
+        "obstacles[1].name: 'bin.floor' is reserved",
+        "obstacles[2].name: duplicate obstacle name 'table'",
+        "obstacles[2].length: must be positive",
+    ] {
+        assert!(
+            p.iter().any(|m| m.starts_with(e)),
+            "missing '{e}' in {p:#?}"
+        );
+    }
+    assert_eq!(p.len(), 8, "{p:#?}");
+
+    // A contact with a body the robot does not have is caught when the scene is built.
+    let text = seed_text("aubo_i3_bobbins").replace(
+        "allowed_contacts = [\"base_link\"]",
+        "allowed_contacts = [\"base_link\", \"pedestal\"]",
+    );
+    let err = collision_scene(&cell_from(&text))
+        .err()
+        .expect("an unknown body");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("obstacles[0].allowed_contacts[1]: no robot body 'pedestal'"),
+        "{msg}"
+    );
 }

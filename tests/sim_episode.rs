@@ -102,3 +102,33 @@ fn multibody_arm_stands_at_world_T_base() {
     let err = (want.translation.vector - got.translation.vector).norm();
     assert!(err < 1e-4, "flange {err} m away from world_T_base * FK");
 }
+
+/// Every fault class, one at a time and strong enough to matter: the episode never errors or
+/// panics, never breaks a limit or touches the bin, and the fault was really injected.
+#[test]
+fn every_fault_class_is_survived() {
+    use pickcell::sim::FaultConfig;
+    let cell = Cell::resolve("aubo_i3_bobbins").expect("built-in cell");
+    let classes: [(&str, &str, fn(&EpisodeReport) -> bool); 9] = [
+        ("keypoint noise", "[keypoint_noise]\nstd_px = 3.0\noutlier_probability = 0.2\noutlier_px = 40.0", |r| r.faults.keypoint_outliers > 0),
+        ("missing keypoints", "[missing_keypoints]\nprobability = 0.3", |r| r.faults.keypoints_removed > 0),
+        ("depth noise", "[depth_noise]\nstd = 0.003\nhole_probability = 0.1", |r| r.faults.depth_holes > 0),
+        ("hand-eye", "[hand_eye]\ntranslation = [0.003, 0.0, 0.0]\nrotation = [0.0, 0.0, 0.01]", |r| r.faults.hand_eye_translation > 0.0),
+        ("encoder noise", "[encoder_noise]\nstd = 0.0005", |r| r.faults.max_encoder_error > 0.0),
+        ("torque saturation", "[torque_saturation]\neffort_scale = 0.3", |r| r.faults.effort_scale == Some(0.3)),
+        ("slip", "[slip]\nprobability = 1.0\nforce_scale = 0.01", |r| r.faults.slips > 0),
+        ("perception dropout", "[perception_dropout]\nprobability = 0.3", |r| r.faults.perception_calls > 0),
+        ("perception garbage", "[perception_garbage]\nprobability = 0.5\nkinds = [\"nan_keypoint\", \"wrong_keypoint_count\", \"absurd_score\"]", |r| !r.faults.garbage.is_empty()),
+    ];
+    for (name, toml, injected) in classes {
+        let mut s = short(11, 2);
+        s.faults = FaultConfig::from_toml_str(toml, name).expect("fault config parses");
+        let r = run_episode(&cell, &s).unwrap_or_else(|e| panic!("{name}: episode failed: {e}"));
+        eprintln!(
+            "{name}: {}/{} placed, {} attempts, stop {:?}, failures {:?}",
+            r.placed, r.objects, r.attempts, r.stop, r.failures_by_cause
+        );
+        check_safe(&r);
+        assert!(injected(&r), "{name}: nothing injected: {:?}", r.faults);
+    }
+}

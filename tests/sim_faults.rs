@@ -629,3 +629,22 @@ fn non_finite_robot_state_and_depth_are_errors_or_holes() {
     let report = estimate(&cell, &cap.input, &garbage_depth).unwrap();
     assert!(report.candidates.is_empty(), "{report:?}");
 }
+
+#[test]
+fn a_depth_image_that_does_not_match_its_camera_is_an_error() {
+    let cell = cell("aubo_i3_bobbins");
+    let cap = synthetic(&cell, 1, 10);
+    let depth = cap.depth.clone().unwrap();
+    let mut short = depth.clone();
+    short.data.truncate(depth.data.len() / 2);
+    let mut small_camera = cap.depth_camera;
+    small_camera.width /= 2;
+    for (img, cam) in [(&short, cap.depth_camera), (&depth, small_camera)] {
+        let Err(PerceptionError::Input { problems }) =
+            Capture::new(&cap.input, Some(&cell.robot), Some((img, cam)))
+        else {
+            panic!("a mismatched depth image must be refused");
+        };
+        assert!(problems[0].starts_with("depth: the image"), "{problems:?}");
+    }
+}

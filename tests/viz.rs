@@ -88,7 +88,7 @@ fn plan_writes_three_plots_with_one_series_per_joint() {
         for quantity in ["position", "velocity", "acceleration"] {
             let want = format!("{name} · {quantity}");
             assert!(
-                labels.iter().any(|t| *t == want),
+                labels.contains(&want),
                 "joints.svg lacks the panel '{want}'"
             );
         }
@@ -250,6 +250,98 @@ fn report_svg_shows_episodes_failures_and_cycle_times() {
     let empty = render_report_svg(&SimReportPlot::default()).unwrap();
     let doc = roxmltree::Document::parse(&empty).unwrap();
     assert!(texts(&doc).iter().any(|t| t == "no episodes"));
+}
+
+/// The replay's scene from the library, for the default build too: the arm at 30 Hz along the
+/// whole motion, every link primitive plus the tool and the camera housing in each frame, the
+/// bin, the capture with its depth image.
+#[test]
+fn replay_scene_follows_the_plan() {
+    use pickcell::cell::{collision_scene, plan_pick, plan_settings, PickMotion};
+    use pickcell::perception::PerceptionInput;
+    use pickcell::viz::{replay_scene, CaptureInput, ShapeKind};
+
+    let cell = Cell::resolve(CELL).unwrap();
+    let path = Path::new(PERCEPTION);
+    let input = PerceptionInput::from_file(path).unwrap();
+    let depth = input.load_depth(path.parent().unwrap()).unwrap();
+    let q0 = cell.view_configurations[0].clone();
+    let settings = plan_settings(&cell).unwrap();
+    let scene = collision_scene(&cell).unwrap();
+    let pick = plan_pick(
+        &cell,
+        &scene,
+        &input,
+        depth.as_ref().map(|(i, c)| (i, *c)),
+        &q0,
+        &settings,
+    )
+    .unwrap();
+    let PickMotion::Grasp { plan, .. } = &pick.motion else {
+        panic!("the example plans a grasp");
+    };
+    let duration = *plan.result.samples.t.last().unwrap();
+    let capture = CaptureInput {
+        input: &input,
+        depth: depth.as_ref().map(|(i, c)| (i, *c)),
+    };
+    let r = replay_scene(&cell, &pick, Some(capture), &q0, 30.0).unwrap();
+    r.validate().unwrap();
+    // A frame every 1/30 s, to within a controller tick, the last one at the end.
+    let dt = plan.result.samples.dt;
+    let gaps: Vec<f64> = r.frames.windows(2).map(|w| w[1].t - w[0].t).collect();
+    let (last, regular) = gaps.split_last().unwrap();
+    assert!(
+        regular.iter().all(|g| (g - 1.0 / 30.0).abs() <= dt + 1e-9),
+        "frame spacing {regular:?}"
+    );
+    assert!(*last > 0.0 && *last <= 1.0 / 30.0 + dt);
+    assert_eq!(
+        r.frames.last().unwrap().t,
+        duration,
+        "the last sample is shown"
+    );
+    let link_shapes: usize = cell.robot.links.iter().map(|l| l.shapes.len()).sum();
+    let first = &r.frames[0];
+    assert!(
+        first.shapes.len() > link_shapes,
+        "links plus tool and housing"
+    );
+    assert!(first.shapes.iter().any(|s| s.name == "camera.body"));
+    assert!(first.shapes.iter().any(|s| s.name.starts_with("tool.")));
+    assert!(r
+        .frames
+        .iter()
+        .all(|f| f.shapes.len() == first.shapes.len()));
+    // The arm moves: the TCP at the grasp frame is where the chosen grasp is.
+    let at_grasp = r
+        .frames
+        .iter()
+        .min_by(|a, b| {
+            let d = |f: &pickcell::viz::ReplayFrame| {
+                let g = plan.path.base_T_grasp.translation.vector;
+                let p = f.base_T_tcp;
+                ((p[0] - g.x).powi(2) + (p[1] - g.y).powi(2) + (p[2] - g.z).powi(2)).sqrt()
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let g = plan.path.base_T_grasp.translation.vector;
+    let p = at_grasp.base_T_tcp;
+    let miss = ((p[0] - g.x).powi(2) + (p[1] - g.y).powi(2) + (p[2] - g.z).powi(2)).sqrt();
+    assert!(miss < 2e-3, "closest frame is {miss} m from the grasp");
+    assert_eq!(r.bin.len(), 5, "floor and four walls");
+    assert!(r
+        .bin
+        .iter()
+        .all(|s| matches!(s.kind, ShapeKind::Box { .. })));
+    assert!(!r.objects.is_empty());
+    let c = r.capture.as_ref().expect("capture");
+    let d = c.depth.as_ref().expect("the example has a depth image");
+    assert_eq!(d.meters.len(), d.width * d.height);
+    assert!(c.keypoints.iter().any(|(_, k)| !k.is_empty()));
+    let tcp = r.tcp.as_ref().unwrap();
+    assert_eq!(tcp.grasps.iter().filter(|g| g.chosen).count(), 1);
 }
 
 #[cfg(not(feature = "rerun"))]

@@ -1066,9 +1066,11 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
 /// The geometry keys of a shape table (`type` and its dimensions), read together as one tagged
 /// table; `other` are the table's other keys.
 fn shape_keys(s: &mut Section, other: &[&str], p: &mut Vec<String>) -> Option<ShapeGeometry> {
+    // Keys that are no geometry key of any shape are left unread, so `finish` names them.
+    const GEOMETRY: [&str; 4] = ["type", "size", "radius", "length"];
     let mut geo = Table::new();
     for (k, v) in s.table {
-        if !other.contains(&k.as_str()) {
+        if !other.contains(&k.as_str()) && GEOMETRY.contains(&k.as_str()) {
             geo.insert(k.clone(), v.clone());
             s.used.insert(k.clone());
         }

@@ -115,7 +115,7 @@ impl ControllerSettings {
             max_retries_per_object: 2,
             avoid_for_attempts: 2,
             avoid_radius: 0.03,
-            empty_views_to_stop: 2,
+            empty_views_to_stop: 3,
             infeasible_views_to_stop: 3,
             perception_failures_to_stop: 5,
             hold_at_place: 0.5,
@@ -517,6 +517,23 @@ impl<Io: CellIo> Run<'_, Io> {
                     let n = plan.result.samples.len();
                     self.io.execute(&plan.result.samples, 0..n)?;
                     next = Next::PerceiveHere(review_attempt + 1);
+                }
+                PickMotion::None if pick.grasps.review.is_some()
+                    && review_attempt < self.cell.perception.review.max_attempts =>
+                {
+                    // The re-view itself cannot be flown: perceive here again as if the re-views
+                    // were spent, so perception falls back to the objects it can grasp now.
+                    let max = self.cell.perception.review.max_attempts;
+                    self.event(
+                        "review",
+                        format!(
+                            "re-view not feasible ({}); continuing without it",
+                            pick.tried
+                                .last()
+                                .map_or(String::new(), |t| t.reason.clone())
+                        ),
+                    );
+                    next = Next::PerceiveHere(max);
                 }
                 PickMotion::None => {
                     infeasible_views += 1;

@@ -9,15 +9,20 @@ pub mod pick;
 pub mod scene;
 
 pub use config::{
-    BinConfig, CameraConfig, CellConfig, ConfigProblems, Gripper, MotionConfig, RobotSpec,
-    SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
+    BinConfig, CameraConfig, CellConfig, CollisionConfig, ConfigProblems, Gripper, MotionConfig,
+    ObstacleConfig, RobotSpec, SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
 };
 pub use controller::{
     run_controller, Attempt, CellIo, ControllerError, ControllerSettings, Event, Execution,
     GripSensor, IoError, Perception, PickOutcome, RunReport, StopReason,
 };
-pub use pick::{plan_pick, plan_settings, PickMotion, PickPlan, RejectedCandidate};
-pub use scene::{check_motion, collision_scene, CellScene, MotionCollision};
+pub use pick::{
+    plan_pick, plan_settings, ObjectAlternatives, PickMotion, PickPlan, RejectedCandidate,
+};
+pub use scene::{
+    check_grasp_motion, check_motion, collision_scene, neighbour_shapes, CellScene,
+    MotionCollision, PhaseRunCheck, SegmentSweep,
+};
 
 use crate::ik::{solve_ik, IkSettings, Workspace};
 use crate::kinematics::{base_T_flange, forward_kinematics, Data};

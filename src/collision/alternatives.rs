@@ -2,8 +2,11 @@
 //! 1. the caller's other grasp frames for the object (in the caller's order);
 //! 2. for objects symmetric about an axis, rotations about that axis (±step, ±2·step, …);
 //! 3. for a parallel-jaw gripper, the 180° flip about the approach axis;
-//! 4. tilts of the approach direction away from the nearest wall (rotation about the grasp
-//!    point, palm away from the wall), in steps up to a maximum angle.
+//! 4. tilts of the approach direction away from the nearest obstacle across the approach axis
+//!    (rotation about the grasp point, palm away from it), in steps up to a maximum angle.
+//!
+//! With [`AlternativeSettings::flip_each`] every alternative is followed by its own flip instead
+//! of item 3 (for the planner: the flip changes nothing for the fingers but a lot for the wrist).
 //!
 //! Each candidate gets a [`DistanceReport`] from [`check_tool_pose_grouped`] (one margin per
 //! family of pairs, e.g. a small one against the floor the object lies on); the first clear one
@@ -279,18 +282,6 @@ pub fn rank_grasp_alternatives_grouped(
                    kind: AlternativeKind,
                    pose: Pose|
      -> Result<bool, CollisionError> {
-        if let (Some(l), false) = (limit, kind == AlternativeKind::Base) {
-            let lean = (pose.rotation * Vector3::z()).angle(&l.down);
-            if lean > l.max_angle + 1e-12 {
-                out.skipped.push(format!(
-                    "{}: the approach leans {:.1}° from straight down, over the limit of {:.1}°",
-                    kind.describe(),
-                    lean.to_degrees(),
-                    l.max_angle.to_degrees()
-                ));
-                return Ok(false);
-            }
-        }
         let report = check_tool_pose_grouped(groups, &pose)?;
         let clear = !report.collides;
         let rejection = (!clear).then(|| rejection_text(&report));
@@ -307,10 +298,25 @@ pub fn rank_grasp_alternatives_grouped(
         }
         Ok(clear && settings.stop_at_first_clear)
     };
+    // The approach limit first (a flip keeps the approach axis, so it shares the verdict), then
+    // the pose and, with `flip_each`, its flip.
     let try_pose = |out: &mut AlternativesReport,
                     kind: AlternativeKind,
                     pose: Pose|
      -> Result<bool, CollisionError> {
+        if let (Some(l), false) = (limit, kind == AlternativeKind::Base) {
+            let lean = (pose.rotation * Vector3::z()).angle(&l.down);
+            if lean > l.max_angle + 1e-12 {
+                out.skipped.push(format!(
+                    "{}{}: the approach leans {:.1}° from straight down, over the limit of {:.1}°",
+                    kind.describe(),
+                    if flip_each { " (and its flip)" } else { "" },
+                    lean.to_degrees(),
+                    l.max_angle.to_degrees()
+                ));
+                return Ok(false);
+            }
+        }
         if !flip_each {
             return try_one(out, kind, pose);
         }

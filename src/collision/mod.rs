@@ -36,9 +36,8 @@ pub mod sweep;
 pub mod trajectory_check;
 
 pub use alternatives::{
-    rank_grasp_alternatives, rank_grasp_alternatives_grouped, AlternativeKind,
-    AlternativeSettings, AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry,
-    TriedAlternative,
+    rank_grasp_alternatives, rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings,
+    AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, TriedAlternative,
 };
 pub use pose_check::{
     check_grasp_pose, check_tool_pose, check_tool_pose_grouped, ClearanceGroup, PoseCheckSettings,

@@ -197,8 +197,9 @@ pub fn clik_step(
         let k0 = -settings.nullspace_gain;
         for ((qd, &qi), l) in qdot.iter_mut().zip(q).zip(&model.limits) {
             let range = l.upper - l.lower;
-            // 0 < range < inf also means both limits are finite, so mid = (lower + upper) / 2.
-            *qd = if range > 0.0 && range < f64::INFINITY {
+            // 0 < range <= MAX (finite) also means both limits are finite, so mid = (lower +
+            // upper) / 2.
+            *qd = if range > 0.0 && range <= f64::MAX {
                 k0 * (qi - 0.5 * (l.lower + l.upper)) / (n * range * range)
             } else {
                 0.0

@@ -31,31 +31,34 @@ pub(crate) fn trace(a: &Sym6) -> f64 {
     (0..6).map(|i| a[i][i]).sum()
 }
 
-/// A = L D L^T with unit lower-triangular L (strict lower part of `l`; D on its diagonal).
+/// A = L D L^T with unit lower-triangular L (strict lower part of `l`), D^-1 in `d_inv`.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Ldlt6 {
     l: Sym6,
     d_inv: [f64; 6],
+    /// L D (strict lower part), the factorisation's working values.
+    ld: Sym6,
 }
 
 impl Ldlt6 {
     pub(crate) const ZERO: Ldlt6 = Ldlt6 {
         l: [[0.0; 6]; 6],
         d_inv: [0.0; 6],
+        ld: [[0.0; 6]; 6],
     };
 
     /// Factors A + shift I into `self` (in place: no copy of A, nothing returned by value);
     /// false when it is not positive definite (or not finite), and `self` is then garbage.
     #[inline]
     pub(crate) fn factor(&mut self, a: &Sym6, shift: f64) -> bool {
-        let (l, d) = (&mut self.l, &mut self.d_inv);
+        let f = self;
         // One call per column with the column as a constant, so every loop is fully unrolled.
-        factor_column::<0>(l, d, a, shift)
-            && factor_column::<1>(l, d, a, shift)
-            && factor_column::<2>(l, d, a, shift)
-            && factor_column::<3>(l, d, a, shift)
-            && factor_column::<4>(l, d, a, shift)
-            && factor_column::<5>(l, d, a, shift)
+        factor_column::<0>(f, a, shift)
+            && factor_column::<1>(f, a, shift)
+            && factor_column::<2>(f, a, shift)
+            && factor_column::<3>(f, a, shift)
+            && factor_column::<4>(f, a, shift)
+            && factor_column::<5>(f, a, shift)
     }
 
     #[inline]
@@ -78,31 +81,32 @@ impl Ldlt6 {
     }
 }
 
-/// Column J of L and D (the diagonal of `l` holds D), from the columns before it.
+/// Column J of L D and D^-1 (and row J of L), from the columns before it. Working on L D
+/// rather than L keeps the division out of the products: between one column's division and
+/// the next's there is one multiplication and one subtraction.
 #[inline(always)]
-fn factor_column<const J: usize>(l: &mut Sym6, d_inv: &mut [f64; 6], a: &Sym6, shift: f64) -> bool {
-    // Row J of L D, so that each product l_ik (l_Jk d_k) costs one multiplication.
-    let mut ld = [0.0; J];
-    for (k, v) in ld.iter_mut().enumerate() {
-        *v = l[J][k] * l[k][k];
-    }
+fn factor_column<const J: usize>(f: &mut Ldlt6, a: &Sym6, shift: f64) -> bool {
+    let (l, ld, d_inv) = (&mut f.l, &mut f.ld, &mut f.d_inv);
+    // d_J = a_JJ - sum_k (L D)_Jk^2 / d_k.
     let mut dj = a[J][J] + shift;
-    for (k, v) in ld.iter().enumerate() {
-        dj -= l[J][k] * v;
+    for k in 0..J {
+        dj -= (ld[J][k] * ld[J][k]) * d_inv[k];
     }
-    // `!(dj > 0)` also rejects NaN.
-    if !(dj > 0.0) {
+    // Not positive definite, or not finite.
+    if dj.is_nan() || dj <= 0.0 {
         return false;
     }
-    l[J][J] = dj;
-    let inv = 1.0 / dj;
-    d_inv[J] = inv;
+    d_inv[J] = 1.0 / dj;
+    // Row J of L, then (L D)_iJ = a_iJ - sum_k (L D)_ik L_Jk below the diagonal.
+    for k in 0..J {
+        l[J][k] = ld[J][k] * d_inv[k];
+    }
     for i in J + 1..6 {
         let mut s = a[i][J];
-        for (k, v) in ld.iter().enumerate() {
-            s -= l[i][k] * v;
+        for k in 0..J {
+            s -= ld[i][k] * l[J][k];
         }
-        l[i][J] = s * inv;
+        ld[i][J] = s;
     }
     true
 }

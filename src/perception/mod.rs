@@ -193,6 +193,24 @@ impl<'a> Capture<'a> {
         depth: Option<(&'a DepthImage, PinholeCamera)>,
     ) -> Result<Capture<'a>, PerceptionError> {
         let bad = |m: String| PerceptionError::Input { problems: vec![m] };
+        // An image that does not match its camera would be looked up at the wrong pixels (or,
+        // short of data, index past its end).
+        if let Some((img, cam)) = &depth {
+            if img.data.len() != img.width * img.height {
+                return Err(bad(format!(
+                    "depth: the image has {} values for {}x{} pixels",
+                    img.data.len(),
+                    img.width,
+                    img.height
+                )));
+            }
+            if (img.width, img.height) != (cam.width as usize, cam.height as usize) {
+                return Err(bad(format!(
+                    "depth: the image is {}x{}, its camera {}x{}",
+                    img.width, img.height, cam.width, cam.height
+                )));
+            }
+        }
         let base_T_flange = match (&input.base_T_flange, &input.q) {
             (Some(p), _) => Some(p.to_pose("base_T_flange").map_err(|e| bad(e.to_string()))?),
             (None, Some(q)) => {

@@ -435,6 +435,18 @@ impl SimCamera {
                 continue;
             }
 
+            // A two-sided plate seen from its −z side shows its other face: the detector
+            // reports the model keypoints on that face, in the turned-over frame.
+            let world_T_obj = match spec.two_sided_thickness {
+                Some(t) if (world_T_obj.inverse() * Point3::from(origin)).z < -0.5 * t => {
+                    world_T_obj
+                        * Pose::from_parts(
+                            nalgebra::Translation3::new(0.0, 0.0, -t),
+                            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+                        )
+                }
+                _ => world_T_obj,
+            };
             // Keypoints, turned to the generatrix facing the camera for axisymmetric objects.
             let obj_T_kp = match &spec.symmetry_axis {
                 Some(axis) => facing_rotation(
@@ -547,6 +559,8 @@ fn facing_rotation(
 pub struct DetectionTruth {
     /// Index into [`SimWorld::objects`].
     pub object: usize,
+    /// The object frame the detection describes (for a two-sided plate seen from below, the
+    /// turned-over frame of the face in view).
     pub world_T_object: Pose,
     /// The reported model keypoints in the camera frame, before noise (m).
     pub keypoints_cam: Vec<Vector3<f64>>,

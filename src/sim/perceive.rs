@@ -187,6 +187,7 @@ impl ObjectPhysics {
             restitution: 0.1,
             keypoints: vec![],
             symmetry_axis: None,
+            two_sided_thickness: None,
         }
         .volume();
         ObjectPhysics {
@@ -221,6 +222,10 @@ pub fn object_spec(cell: &Cell, physics: &ObjectPhysics) -> Result<ObjectSpec, S
         keypoints: m.keypoints.iter().map(|k| k.position).collect(),
         symmetry_axis: match m.symmetry {
             Symmetry::Axisymmetric { axis } => Some(axis.into_inner()),
+            _ => None,
+        },
+        two_sided_thickness: match m.symmetry {
+            Symmetry::PlanarTwoSided { thickness } => Some(thickness),
             _ => None,
         },
     };

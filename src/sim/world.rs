@@ -318,6 +318,10 @@ pub struct ObjectSpec {
     /// detector then reports the keypoints on the generatrix that faces the camera, as the
     /// seed's "dynamic" keypoints are defined.
     pub symmetry_axis: Option<Vector3<f64>>,
+    /// For thin plates that look the same from both faces (seed 002): the thickness. The
+    /// keypoints are on the +z face; seen from the −z side the detector reports the same
+    /// keypoints on the face it sees, i.e. in the frame `T(0, 0, −t) · Rx(π)`.
+    pub two_sided_thickness: Option<f64>,
 }
 
 fn prim(geometry: ShapeGeometry, object_T_shape: Pose) -> ObjectPrimitive {
@@ -367,6 +371,7 @@ impl ObjectSpec {
                 Vector3::new(0.035, 0.0, 0.009),
             ],
             symmetry_axis: Some(Vector3::x()),
+            two_sided_thickness: None,
         }
     }
 
@@ -394,6 +399,7 @@ impl ObjectSpec {
                 Vector3::zeros(),
             ],
             symmetry_axis: None,
+            two_sided_thickness: Some(0.002),
         }
     }
 
@@ -443,6 +449,7 @@ impl ObjectSpec {
                 Vector3::new(0.065, -0.035, 0.006),
             ],
             symmetry_axis: None,
+            two_sided_thickness: None,
         }
     }
 
@@ -493,6 +500,11 @@ impl ObjectSpec {
         for (k, kp) in self.keypoints.iter().enumerate() {
             if !kp.iter().all(|v| v.is_finite()) {
                 p.push(format!("keypoints[{k}]: not finite"));
+            }
+        }
+        if let Some(t) = self.two_sided_thickness {
+            if !(t.is_finite() && t >= 0.0) {
+                p.push(format!("two_sided_thickness must be >= 0, got {t}"));
             }
         }
         if let Some(a) = &self.symmetry_axis {

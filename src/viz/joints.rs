@@ -72,6 +72,9 @@ impl JointsPlot {
     }
 }
 
+/// One panel of a joint's row: quantity, unit, samples, limits, smallest y span.
+type Panel<'a> = (&'static str, String, &'a [f64], Vec<f64>, f64);
+
 const WIDTH: u32 = 1800;
 const HEADER: u32 = 70;
 const ROW: u32 = 185;
@@ -117,7 +120,7 @@ fn draw<DB: DrawingBackend>(
         let colour = series_colour(i);
         let rotational = j.unit == "rad";
         let unit = j.unit.as_str();
-        let panels: [(&str, String, &[f64], Vec<f64>, f64); 3] = [
+        let panels: [Panel<'_>; 3] = [
             (
                 "position",
                 unit.to_string(),

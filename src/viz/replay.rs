@@ -103,7 +103,11 @@ impl ReplayScene {
         if self.frames.is_empty() {
             return Err(VizError::Replay("no arm configuration to show".into()));
         }
-        if let Some(k) = self.frames.windows(2).position(|w| !(w[1].t >= w[0].t)) {
+        if let Some(k) = self
+            .frames
+            .windows(2)
+            .position(|w| w[1].t.partial_cmp(&w[0].t).is_none_or(|o| o.is_lt()))
+        {
             return Err(VizError::Replay(format!(
                 "frame {} at t = {} s comes before the one ahead of it (t = {} s)",
                 k + 1,
@@ -164,7 +168,7 @@ mod rrd {
             [c.width as f32, c.height as f32],
         )
         .with_principal_point([c.cx as f32, c.cy as f32])
-        .with_camera_xyz(ViewCoordinates::RDF())
+        .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
         .with_image_plane_distance(0.1)
     }
 
