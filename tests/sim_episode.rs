@@ -132,3 +132,42 @@ fn every_fault_class_is_survived() {
         assert!(injected(&r), "{name}: nothing injected: {:?}", r.faults);
     }
 }
+
+/// `pickcell sim`: report.json and report.svg, shards, and bad input.
+#[test]
+fn sim_command_writes_reports_and_splits_shards() {
+    use std::process::Command;
+    let dir = std::env::temp_dir().join(format!("pickcell_sim_cli_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_pickcell"))
+            .arg("sim")
+            .args(args)
+            .output()
+            .expect("pickcell runs")
+    };
+    let out = dir.to_string_lossy().to_string();
+    let o = run(&[
+        "--objects", "1", "--episodes", "2", "--shard", "1/2", "--arm", "kinematic",
+        "--hold-time", "0.5", "--seed", "3", "--out", &out,
+    ]);
+    assert!(o.status.code() == Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report"))
+            .expect("report.json parses");
+    let episodes = report["episodes"].as_array().expect("episodes");
+    assert_eq!(episodes.len(), 1, "shard 1/2 of 2 episodes runs one");
+    assert_eq!(episodes[0]["episode"], 1);
+    assert_eq!(episodes[0]["seed"], 4, "episode k runs with seed S + k");
+    assert_eq!(report["total"]["attempts"], episodes[0]["attempts"]);
+    let svg = std::fs::read_to_string(dir.join("report.svg")).expect("report.svg");
+    assert!(svg.contains("<svg"));
+    let stdout: serde_json::Value =
+        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    assert_eq!(stdout["total"], report["total"]);
+    for bad in [&["--shard", "2/2"][..], &["--objects", "0"], &["--arm", "wobbly"]] {
+        let o = run(bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -712,7 +712,11 @@ impl CellConfig {
             }
             let dims: Vec<(&str, f64)> = match &o.shape {
                 ShapeGeometry::Box { size } => {
-                    vec![("size[0]", size[0]), ("size[1]", size[1]), ("size[2]", size[2])]
+                    vec![
+                        ("size[0]", size[0]),
+                        ("size[1]", size[1]),
+                        ("size[2]", size[2]),
+                    ]
                 }
                 ShapeGeometry::Cylinder { radius, length }
                 | ShapeGeometry::Capsule { radius, length } => {

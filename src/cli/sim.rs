@@ -43,6 +43,9 @@ pub struct SimArgs {
     /// Hold time of the grasp check, from the grip to the release (s).
     #[arg(long, default_value_t = 10.0)]
     pub hold_time: f64,
+    /// Do not write report.svg next to report.json.
+    #[arg(long)]
+    pub no_plots: bool,
     /// Write every perception call of every episode as JSON + depth into this directory.
     #[arg(long)]
     pub dump_perception: Option<PathBuf>,
@@ -117,6 +120,26 @@ pub fn total_json(reports: &[EpisodeReport], wall: f64) -> Value {
         "wall_time": wall,
         "stops": stops,
     })
+}
+
+/// The numbers of `report.svg`: success per episode, failures by cause (summed), and the cycle
+/// time of every successful pick.
+fn report_plot(reports: &[EpisodeReport]) -> crate::viz::SimReportPlot {
+    let mut causes: BTreeMap<String, usize> = BTreeMap::new();
+    for r in reports {
+        for (k, v) in &r.failures_by_cause {
+            *causes.entry(k.clone()).or_insert(0) += v;
+        }
+    }
+    crate::viz::SimReportPlot {
+        episode_success_rate: reports.iter().map(|r| r.success_rate).collect(),
+        failures_by_cause: causes.into_iter().collect(),
+        cycle_times_s: reports
+            .iter()
+            .flat_map(|r| r.attempts_detail.iter().filter(|a| a.success))
+            .map(|a| a.cycle_time)
+            .collect(),
+    }
 }
 
 pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
@@ -253,6 +276,13 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             source: e,
         })?;
         eprintln!("wrote {}", path.display());
+        if !a.no_plots {
+            let plot = report_plot(&only);
+            let path = dir.join("report.svg");
+            crate::viz::write_report_svg(&path, &plot)
+                .map_err(|e| CliError::Output(e.to_string()))?;
+            eprintln!("wrote {}", path.display());
+        }
     }
     eprintln!(
         "{} attempts, {} successes ({:.1} %), {} collisions, {} limit violations, RTF {:.1}",
