@@ -330,11 +330,14 @@ fn replay_scene_follows_the_plan() {
     let p = at_grasp.base_T_tcp;
     let miss = ((p[0] - g.x).powi(2) + (p[1] - g.y).powi(2) + (p[2] - g.z).powi(2)).sqrt();
     assert!(miss < 2e-3, "closest frame is {miss} m from the grasp");
-    assert_eq!(r.bin.len(), 5, "floor and four walls");
-    assert!(r
-        .bin
+    // The bin's floor and four walls, then the cell's other obstacles.
+    assert_eq!(r.bin.len(), 5 + cell.config.obstacles.len());
+    assert!(r.bin[..5]
         .iter()
         .all(|s| matches!(s.kind, ShapeKind::Box { .. })));
+    for (o, s) in cell.config.obstacles.iter().zip(&r.bin[5..]) {
+        assert_eq!(s.name, o.name);
+    }
     assert!(!r.objects.is_empty());
     let c = r.capture.as_ref().expect("capture");
     let d = c.depth.as_ref().expect("the example has a depth image");

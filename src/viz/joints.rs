@@ -81,6 +81,15 @@ const ROW: u32 = 185;
 /// Points kept per series (min-max decimated): a few per pixel column of a panel.
 const BUCKETS: usize = 450;
 
+/// "37", or "0.4" below one per cent, so that a small use does not read as none.
+fn percent(p: f64) -> String {
+    if p < 1.0 {
+        format!("{p:.1}")
+    } else {
+        format!("{p:.0}")
+    }
+}
+
 /// The plot as SVG text.
 pub fn render_joints_svg(plot: &JointsPlot) -> Result<String, VizError> {
     plot.validate()?;
@@ -193,9 +202,9 @@ fn draw<DB: DrawingBackend>(
                 match limits.last().filter(|l| **l > 0.0) {
                     Some(lim) => (
                         format!(
-                            "peak {} = {:.0} % of limit ±{}{off}",
+                            "peak {} = {} % of limit ±{}{off}",
                             short(peak),
-                            100.0 * peak / lim,
+                            percent(100.0 * peak / lim),
                             short(*lim)
                         ),
                         peak > *lim,
