@@ -284,8 +284,14 @@ fn axisymmetric_grasp_is_free_about_the_axis_and_faces_the_camera() {
     // axis (`object_T_grasp` of cell_configs/aubo_i3_bobbins.toml).
     let x = c.base_T_grasp.rotation * Vector3::x();
     let y = c.base_T_grasp.rotation * Vector3::y();
-    assert!(axis.dot(&x).abs() < 1e-9, "the fingers close across the body axis");
-    assert!(axis.cross(&y).norm() < 1e-9, "the grasp y axis is the body axis");
+    assert!(
+        axis.dot(&x).abs() < 1e-9,
+        "the fingers close across the body axis"
+    );
+    assert!(
+        axis.cross(&y).norm() < 1e-9,
+        "the grasp y axis is the body axis"
+    );
     // The approach points away from the camera.
     let z = c.base_T_grasp.rotation * Vector3::z();
     let to_grasp = c.base_T_grasp.translation.vector - base_T_cam.translation.vector;

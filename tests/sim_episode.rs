@@ -61,7 +61,10 @@ fn denso_usb_packs_short_episode_picks_and_never_collides() {
 fn check_stop_matches_truth(r: &EpisodeReport) {
     assert!(r.placed + r.remaining_in_bin <= r.objects);
     if r.stop == StopReason::BinEmpty {
-        assert_eq!(r.remaining_in_bin, 0, "stopped as empty with objects left: {r:?}");
+        assert_eq!(
+            r.remaining_in_bin, 0,
+            "stopped as empty with objects left: {r:?}"
+        );
     }
 }
 
@@ -148,10 +151,26 @@ fn sim_command_writes_reports_and_splits_shards() {
     };
     let out = dir.to_string_lossy().to_string();
     let o = run(&[
-        "--objects", "1", "--episodes", "2", "--shard", "1/2", "--arm", "kinematic",
-        "--hold-time", "0.5", "--seed", "3", "--out", &out,
+        "--objects",
+        "1",
+        "--episodes",
+        "2",
+        "--shard",
+        "1/2",
+        "--arm",
+        "kinematic",
+        "--hold-time",
+        "0.5",
+        "--seed",
+        "3",
+        "--out",
+        &out,
     ]);
-    assert!(o.status.code() == Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.code() == Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report"))
             .expect("report.json parses");
@@ -165,9 +184,18 @@ fn sim_command_writes_reports_and_splits_shards() {
     let stdout: serde_json::Value =
         serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
     assert_eq!(stdout["total"], report["total"]);
-    for bad in [&["--shard", "2/2"][..], &["--objects", "0"], &["--arm", "wobbly"]] {
+    for bad in [
+        &["--shard", "2/2"][..],
+        &["--objects", "0"],
+        &["--arm", "wobbly"],
+    ] {
         let o = run(bad);
-        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{bad:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

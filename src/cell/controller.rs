@@ -69,8 +69,11 @@ pub trait CellIo {
     /// One capture at the current pose; `review_attempt` is passed on to perception.
     fn perceive(&mut self, review_attempt: u32) -> Result<Perception, IoError>;
     /// Streams samples `range` of `trajectory` at its rate.
-    fn execute(&mut self, trajectory: &Trajectory, range: Range<usize>)
-        -> Result<Execution, IoError>;
+    fn execute(
+        &mut self,
+        trajectory: &Trajectory,
+        range: Range<usize>,
+    ) -> Result<Execution, IoError>;
     /// Closes the gripper (or switches the vacuum on) at the current pose and waits for it.
     fn grip(&mut self) -> Result<GripSensor, IoError>;
     /// Holds the current pose for `duration` s; returns whether the gripper still holds.
@@ -144,7 +147,10 @@ impl ControllerSettings {
         for (n, v) in [
             ("empty_views_to_stop", self.empty_views_to_stop),
             ("infeasible_views_to_stop", self.infeasible_views_to_stop),
-            ("perception_failures_to_stop", self.perception_failures_to_stop),
+            (
+                "perception_failures_to_stop",
+                self.perception_failures_to_stop,
+            ),
         ] {
             if v == 0 {
                 p.push(format!("{n} must be >= 1"));
@@ -170,13 +176,19 @@ pub enum StopReason {
     /// Perception saw no object on `empty_views_to_stop` views in a row.
     BinEmpty,
     /// Objects were seen but none could be grasped (or all are skipped after failed retries).
-    NoFeasibleGrasp { detail: String },
+    NoFeasibleGrasp {
+        detail: String,
+    },
     AttemptBudget,
     TimeBudget,
     /// Perception failed `perception_failures_to_stop` times in a row.
-    PerceptionFailing { detail: String },
+    PerceptionFailing {
+        detail: String,
+    },
     /// The cell reported a fault; the controller stopped where it was.
-    Fault { detail: String },
+    Fault {
+        detail: String,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -358,12 +370,16 @@ impl<Io: CellIo> Run<'_, Io> {
     }
 
     fn view_q(&self) -> Result<Vec<f64>, Stop> {
-        self.cell.view_configurations.first().cloned().ok_or_else(|| {
-            Stop::Cell(CellError::Build {
-                cell: self.cell.config.name.clone(),
-                problems: vec!["view_poses: the cell has no view pose".into()],
+        self.cell
+            .view_configurations
+            .first()
+            .cloned()
+            .ok_or_else(|| {
+                Stop::Cell(CellError::Build {
+                    cell: self.cell.config.name.clone(),
+                    problems: vec!["view_poses: the cell has no view pose".into()],
+                })
             })
-        })
     }
 
     /// The encoder reading as a planning start. Encoder noise can put a joint that rests at a
@@ -388,13 +404,19 @@ impl<Io: CellIo> Run<'_, Io> {
         if start.iter().zip(goal).all(|(a, b)| (a - b).abs() < 1e-4) {
             return Ok(Execution::default());
         }
-        let traj = plan_joint_move(&self.cell.robot, &start, goal, phase, &self.settings.transfer)
-            .map_err(|e| {
-                Stop::Io(IoError {
-                    device: "planner",
-                    message: format!("joint move ({}): {e}", phase.name()),
-                })
-            })?;
+        let traj = plan_joint_move(
+            &self.cell.robot,
+            &start,
+            goal,
+            phase,
+            &self.settings.transfer,
+        )
+        .map_err(|e| {
+            Stop::Io(IoError {
+                device: "planner",
+                message: format!("joint move ({}): {e}", phase.name()),
+            })
+        })?;
         let check = check_motion(self.cell, self.scene, &traj, None)?;
         if !check.clear {
             return Err(Stop::Io(IoError {
@@ -478,9 +500,8 @@ impl<Io: CellIo> Run<'_, Io> {
             };
             if input.objects.is_empty() {
                 self.report.compute_time += t_compute.elapsed().as_secs_f64();
-                let detail = format!(
-                    "all {skipped} detected objects are avoided after failed grasps"
-                );
+                let detail =
+                    format!("all {skipped} detected objects are avoided after failed grasps");
                 self.event("select", detail.clone());
                 infeasible_views += 1;
                 self.report.infeasible_views += 1;
@@ -518,8 +539,9 @@ impl<Io: CellIo> Run<'_, Io> {
                     self.io.execute(&plan.result.samples, 0..n)?;
                     next = Next::PerceiveHere(review_attempt + 1);
                 }
-                PickMotion::None if pick.grasps.review.is_some()
-                    && review_attempt < self.cell.perception.review.max_attempts =>
+                PickMotion::None
+                    if pick.grasps.review.is_some()
+                        && review_attempt < self.cell.perception.review.max_attempts =>
                 {
                     // The re-view itself cannot be flown: perceive here again as if the re-views
                     // were spent, so perception falls back to the objects it can grasp now.
@@ -670,7 +692,11 @@ impl<Io: CellIo> Run<'_, Io> {
     fn avoid(&mut self, attempt: &Attempt) {
         let p = attempt.object_position;
         let until = attempt.index + 1 + self.settings.avoid_for_attempts;
-        match self.avoided.iter_mut().find(|a| dist(&a.position, &p) < self.settings.avoid_radius) {
+        match self
+            .avoided
+            .iter_mut()
+            .find(|a| dist(&a.position, &p) < self.settings.avoid_radius)
+        {
             Some(a) => {
                 a.failures += 1;
                 a.position = p;

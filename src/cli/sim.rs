@@ -55,7 +55,11 @@ pub struct SimArgs {
 }
 
 fn parse_shard(text: &str) -> Result<(usize, usize), CliError> {
-    let bad = || CliError::BadInput(format!("--shard: expected \"i/n\" with 0 <= i < n, got '{text}'"));
+    let bad = || {
+        CliError::BadInput(format!(
+            "--shard: expected \"i/n\" with 0 <= i < n, got '{text}'"
+        ))
+    };
     let (i, n) = text.split_once('/').ok_or_else(bad)?;
     let (i, n): (usize, usize) = (
         i.trim().parse().map_err(|_| bad())?,
@@ -269,8 +273,8 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             "errors": errors,
         });
         let path = dir.join("report.json");
-        let text = serde_json::to_string_pretty(&report)
-            .map_err(|e| CliError::Output(e.to_string()))?;
+        let text =
+            serde_json::to_string_pretty(&report).map_err(|e| CliError::Output(e.to_string()))?;
         std::fs::write(&path, text).map_err(|e| CliError::Io {
             path: path.display().to_string(),
             source: e,

@@ -442,7 +442,10 @@ impl SimCamera {
                     world_T_obj
                         * Pose::from_parts(
                             nalgebra::Translation3::new(0.0, 0.0, -t),
-                            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+                            UnitQuaternion::from_axis_angle(
+                                &Vector3::x_axis(),
+                                std::f64::consts::PI,
+                            ),
                         )
                 }
                 _ => world_T_obj,

@@ -16,8 +16,8 @@ use super::perceive::{
 use super::world::{DropSettings, Owner, SimWorld, WorldSettings};
 use super::SimError;
 use crate::cell::{
-    collision_scene, plan_settings, run_controller, Cell, CellIo, ControllerSettings,
-    Execution, GripSensor, IoError, Perception, PickOutcome, RunReport, StopReason,
+    collision_scene, plan_settings, run_controller, Cell, CellIo, ControllerSettings, Execution,
+    GripSensor, IoError, Perception, PickOutcome, RunReport, StopReason,
 };
 use crate::trajectory::Trajectory;
 use rand::SeedableRng;
@@ -229,8 +229,9 @@ impl SimCell<'_> {
         if let Some(m) = &mut self.monitor {
             m.update(&self.world, &self.arm);
         }
-        let now: Vec<(Owner, Owner, f64)> =
-            self.world.robot_scene_contacts(self.settings.collision_depth);
+        let now: Vec<(Owner, Owner, f64)> = self
+            .world
+            .robot_scene_contacts(self.settings.collision_depth);
         for (a, b, depth) in &now {
             if !self.in_contact.contains(&(*a, *b)) {
                 self.collisions.push(Collision {
@@ -304,8 +305,7 @@ impl CellIo for SimCell<'_> {
             .capture(&self.world, Some(&self.arm), &mut self.rng)
             .map_err(io)?;
         let q_reading = self.read_joints()?;
-        let mut p =
-            to_perception(self.cell, &cap, Some(&q_reading), review_attempt).map_err(io)?;
+        let mut p = to_perception(self.cell, &cap, Some(&q_reading), review_attempt).map_err(io)?;
         self.faults
             .corrupt_perception(&mut p.input, Some(&mut p.depth));
         if let Some(dir) = &self.settings.dump_perception {
@@ -360,7 +360,11 @@ impl CellIo for SimCell<'_> {
             }
         }
         self.hold_still(self.grip_duration())?;
-        let held = self.arm.tool.as_ref().and_then(|t| t.held_object(&self.world));
+        let held = self
+            .arm
+            .tool
+            .as_ref()
+            .and_then(|t| t.held_object(&self.world));
         self.grip_time = Some(self.world.time());
         self.monitor = match held {
             Some(i) => {
@@ -395,7 +399,11 @@ impl CellIo for SimCell<'_> {
         let held_for = self.grip_time.map_or(0.0, |t| self.world.time() - t);
         let monitor = self.monitor.take();
         // Truth before opening: is the gripped object still in the fingers (or on the cup)?
-        let in_tool = self.arm.tool.as_ref().and_then(|t| t.held_object(&self.world));
+        let in_tool = self
+            .arm
+            .tool
+            .as_ref()
+            .and_then(|t| t.held_object(&self.world));
         let world = &mut self.world;
         match &mut self.arm.tool {
             Some(SimTool::ParallelJaw(g)) => g.open(world),
@@ -549,7 +557,15 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
             problems: vec![e.to_string()],
         }
     })?;
-    Ok(report(cell, settings, objects_at_start, sim_t0, wall, run, io))
+    Ok(report(
+        cell,
+        settings,
+        objects_at_start,
+        sim_t0,
+        wall,
+        run,
+        io,
+    ))
 }
 
 fn report(
@@ -643,7 +659,11 @@ fn report(
         },
         sim_time,
         wall_time,
-        real_time_factor: if wall_time > 0.0 { sim_time / wall_time } else { 0.0 },
+        real_time_factor: if wall_time > 0.0 {
+            sim_time / wall_time
+        } else {
+            0.0
+        },
         max_joint_tracking_error: stats.max_error(),
         stop: run.stop,
         faults: io.faults.stats().clone(),

@@ -44,20 +44,20 @@
 pub mod arm;
 pub mod calibration_target;
 pub mod camera;
-pub mod episode;
 mod contacts;
+pub mod episode;
 pub mod faults;
 pub mod gripper;
 pub mod perceive;
 pub mod world;
 
-pub use episode::{
-    check_episode_settings, run_episode, AttemptTruth, Collision, EpisodeReport, EpisodeSettings,
-};
 pub use arm::{ArmGains, ArmKind, ArmSettings, SimArm, StepReport, TrackingStats};
 pub use camera::{
     CameraMount, CameraView, Capture, CaptureNoise, DetectionTruth, PixelBox, SimCamera,
     SimDetection,
+};
+pub use episode::{
+    check_episode_settings, run_episode, AttemptTruth, Collision, EpisodeReport, EpisodeSettings,
 };
 pub use faults::{
     FaultConfig, FaultInjector, FaultStats, GarbageKind, PerceptionFaults, SlipEvent,

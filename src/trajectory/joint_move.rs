@@ -89,10 +89,12 @@ pub fn plan_joint_move(
     for i in 0..n {
         let lim = &model.limits[i];
         let joint = &model.joint_names[i];
-        let v = lim.velocity.ok_or_else(|| TrajectoryError::MissingJointLimit {
-            joint: joint.clone(),
-            what: "velocity",
-        })?;
+        let v = lim
+            .velocity
+            .ok_or_else(|| TrajectoryError::MissingJointLimit {
+                joint: joint.clone(),
+                what: "velocity",
+            })?;
         let a = lim
             .acceleration
             .ok_or_else(|| TrajectoryError::MissingJointLimit {
