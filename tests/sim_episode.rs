@@ -120,7 +120,7 @@ fn every_fault_class_is_survived() {
         ("encoder noise", "[encoder_noise]\nstd = 0.0005", |r| r.faults.max_encoder_error > 0.0),
         ("torque saturation", "[torque_saturation]\neffort_scale = 0.3", |r| r.faults.effort_scale == Some(0.3)),
         ("slip", "[slip]\nprobability = 1.0\nforce_scale = 0.01", |r| r.faults.slips > 0),
-        ("perception dropout", "[perception_dropout]\nprobability = 0.3", |r| r.faults.perception_calls > 0),
+        ("perception dropout", "[perception_dropout]\nprobability = 0.3", |r| r.faults.dropouts > 0),
         ("perception garbage", "[perception_garbage]\nprobability = 0.5\nkinds = [\"nan_keypoint\", \"wrong_keypoint_count\", \"absurd_score\"]", |r| !r.faults.garbage.is_empty()),
     ];
     for (name, toml, injected) in classes {
