@@ -12,14 +12,9 @@ use crate::cell::calibration_plan::{
     plan_calibration_poses, CalibrationPlan, CalibrationPlanError, CalibrationPlanSettings,
     TargetBoard, TargetMount,
 };
-use crate::cell::scene::tool_geometry;
 use crate::cell::Cell;
-use crate::collision::ToolGeometry;
 use crate::sim::calibration_target::{observe_target, ObservationSettings, TargetRig};
-use crate::sim::{
-    ArmSettings, BinSpec, CameraView, ParallelJawSpec, SimArm, SimWorld, SuctionSpec, TableSpec,
-    ToolSpec, WorldSettings,
-};
+use crate::sim::{ArmSettings, CameraView, SimArm, WorldSettings};
 use crate::spatial::{pose_from_xyz_xyzw, pose_to_rows, Pose};
 use clap::{Args, Subcommand, ValueEnum};
 use nalgebra::{Translation3, Unit, UnitQuaternion, Vector3};
@@ -400,40 +395,6 @@ fn perturbed_in_plane(nominal: &Pose, angle: f64, distance: f64, rng: &mut ChaCh
         )
 }
 
-/// The cell's tool in the simulator, from the same geometry as the collision model.
-fn sim_tool(cell: &Cell) -> ToolSpec {
-    match tool_geometry(&cell.config.tool.gripper) {
-        ToolGeometry::ParallelGripper(g) => {
-            let mut s = ParallelJawSpec::new(g.max_opening, g.finger_size);
-            s.palm_size = g.palm_size;
-            s.fingertip_z = g.fingertip_z;
-            ToolSpec::ParallelJaw(s)
-        }
-        ToolGeometry::SuctionCup(c) => {
-            let mut s = SuctionSpec::new(c.cup_diameter);
-            s.cup_length = c.cup_length;
-            s.stem_diameter = c.stem_diameter;
-            s.stem_length = c.stem_length;
-            ToolSpec::Suction(s)
-        }
-    }
-}
-
-fn sim_world(cell: &Cell) -> Result<SimWorld, CliError> {
-    let b = &cell.config.bin;
-    let bin = BinSpec {
-        world_T_bin: b.world_T_bin,
-        inner_size: b.inner_size,
-        wall_thickness: b.wall_thickness,
-        height: b.height,
-        floor_thickness: b.floor_thickness,
-        friction: 0.5,
-    };
-    let table = TableSpec::under_bin(&bin, 0.1);
-    SimWorld::new(WorldSettings::default(), bin, Some(table))
-        .map_err(|e| CliError::BadInput(format!("simulated cell: {e}")))
-}
-
 fn angle_deg(a: &Pose, b: &Pose) -> f64 {
     a.rotation.angle_to(&b.rotation).to_degrees()
 }
@@ -520,7 +481,8 @@ fn run_sim(a: &RunArgs) -> Result<Outcome, CliError> {
         }
     };
 
-    let mut world = sim_world(&cell)?;
+    let mut world = crate::sim::perceive::world_for_cell(&cell, WorldSettings::default())
+        .map_err(|e| CliError::BadInput(format!("simulated cell: {e}")))?;
     let sim_err = |e: crate::sim::SimError| CliError::BadInput(format!("simulated cell: {e}"));
     let mut arm = SimArm::new(
         &mut world,
@@ -530,7 +492,7 @@ fn run_sim(a: &RunArgs) -> Result<Outcome, CliError> {
         &ArmSettings::kinematic(),
     )
     .map_err(sim_err)?;
-    arm.attach_tool(&mut world, &sim_tool(&cell))
+    arm.attach_tool(&mut world, &crate::sim::perceive::tool_spec(&cell))
         .map_err(sim_err)?;
     let k = cell.config.camera.camera;
     let view = CameraView {
