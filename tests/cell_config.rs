@@ -291,6 +291,9 @@ fn unknown_fields_and_bad_values_are_rejected() {
         (base.replace("[[view_poses]]", "[[view_posse]]"), "view_posse: unknown key"),
         (base.replace("[tool]\n", "[tool]\nflange_T_tcp = 3\n").replacen("flange_T_tcp = { position = [0.0, 0.0, 0.14], quaternion_xyzw = [0.0, 0.0, 0.0, 1.0] }\n", "", 1), "tool.flange_T_tcp:"),
         ("name = \"x\"\n[robot\n".to_string(), "TOML parse error"),
+        (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.05 }"), "tool.gripper.fingertip_z: must be finite and shorter than the finger length"),
+        (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.007, force = -3.0 }"), "tool.gripper.force: must be positive"),
+        (base.replace("lift_distance = 0.12\n", "lift_distance = 0.12\nlift = \"sideways\"\n"), "motion.lift:"),
     ];
     for (text, expected) in cases {
         let p = problems_of(&text);

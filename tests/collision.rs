@@ -641,6 +641,7 @@ fn three_robots_at_mid_range_are_clear_of_a_bin_in_front() {
                 cup_length: 0.02,
                 stem_diameter: 0.015,
                 stem_length: 0.05,
+                bellows_stroke: 0.0,
             }),
             None,
         )

@@ -105,9 +105,19 @@ fn bobbin_at_wall(cell: &Cell) -> Vec<Pose> {
     in_bin(cell, &[(x, 0.0, 0.016, FRAC_PI_2)])
 }
 
+/// The seed-000 cell with fingers that end at the TCP. The deployed ones reach 7 mm past it
+/// (past the tube axis), and beside a bobbin this close to a wall only some detections (seed 0,
+/// not 2) then leave a clear pose; the alternative search is tested with the short fingers,
+/// whose every seed here has one.
+fn aubo_with_short_fingers() -> String {
+    let text = seed_text("aubo_i3_bobbins");
+    assert!(text.contains("fingertip_z = 0.007 }"));
+    text.replace("fingertip_z = 0.007 }", "fingertip_z = 0.0 }")
+}
+
 #[test]
 fn a_grasp_with_the_fingers_across_a_wall_is_turned_into_a_clear_one_that_plans() {
-    let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let cell = cell_from(&aubo_with_short_fingers());
     let objects = bobbin_at_wall(&cell);
     // Seeds whose detected approach puts the wall-side finger within the margin of the wall.
     for seed in [0, 2, 3] {
@@ -167,7 +177,7 @@ fn a_grasp_with_the_fingers_across_a_wall_is_turned_into_a_clear_one_that_plans(
 
 #[test]
 fn larger_margins_are_respected_by_the_alternatives() {
-    let text = seed_text("aubo_i3_bobbins");
+    let text = aubo_with_short_fingers();
     assert!(text.contains("\nmargin = 0.005\n"));
     let cell = cell_from(&text);
     let objects = bobbin_at_wall(&cell);

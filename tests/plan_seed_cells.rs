@@ -63,3 +63,30 @@ fn random_grasps_in_the_seed_cells_respect_every_limit() {
         );
     }
 }
+
+#[test]
+fn the_lift_follows_the_cells_lift_mode() {
+    // The AUBO cell backs out along the approach axis (fingers around a tube); the DENSO cell's
+    // suction cup lifts straight up, even from a tilted face.
+    for (name, up) in [("aubo_i3_bobbins", false), ("denso_vs6556_usb_packs", true)] {
+        let cell = Cell::resolve(name).unwrap();
+        let settings = plan_settings(&cell).unwrap();
+        let q0 = cell.view_configurations[0].clone();
+        let tilt = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), 0.3);
+        let mut g = cell.top_down_pose_in_bin(0.02, 0.01, 0.02);
+        g.rotation *= tilt;
+        let plan = plan_grasp(&cell.robot, &q0, &g, &AfterLift::Stop, &settings).unwrap();
+        let lift = plan.path.base_T_lift.translation.vector - g.translation.vector;
+        assert!(
+            (lift.norm() - cell.config.motion.lift_distance).abs() < 1e-9,
+            "{name}"
+        );
+        let world_up = cell.base_T_world().rotation * nalgebra::Vector3::z();
+        let back_out = -(g.rotation * nalgebra::Vector3::z());
+        let expected = if up { world_up } else { back_out };
+        assert!(
+            (lift.normalize() - expected).norm() < 1e-9,
+            "{name}: lift along {lift:?}, expected {expected:?}"
+        );
+    }
+}

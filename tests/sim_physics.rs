@@ -651,6 +651,88 @@ fn a_keypoint_under_another_object_is_occluded() {
     assert!((uv[0] - up.keypoints[2][0]).abs() < 1e-6 && (uv[1] - up.keypoints[2][1]).abs() < 1e-6);
 }
 
+#[test]
+fn a_neighbour_touching_a_plate_edge_leaves_its_mask_whole() {
+    // Two packs side by side on the floor, 0.3 mm apart: each hides the other's facing edge
+    // (2 mm tall), which a mask pixel count barely sees. Counted by surface samples instead
+    // of projected area, the edges would weigh 17 % of a pack and the ratio drop to ~0.91.
+    let bin = bin_000();
+    let mut world = world_with(bin.clone());
+    let floor = 0.82;
+    let a = world
+        .add_object(
+            &ObjectSpec::usb_pack(),
+            &Pose::translation(0.38 - 0.0507, 0.0, floor + 0.002),
+        )
+        .unwrap();
+    let b = world
+        .add_object(
+            &ObjectSpec::usb_pack(),
+            &Pose::translation(0.38 + 0.0507, 0.0, floor + 0.002),
+        )
+        .unwrap();
+    world.run_for(0.2);
+    let mut cam = camera_above(&bin, 0.5);
+    cam.noise = CaptureNoise::none();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let cap = cam.capture(&world, None, &mut rng).unwrap();
+    for i in [a, b] {
+        let d = cap
+            .detections
+            .iter()
+            .find(|d| d.truth.object == i)
+            .unwrap_or_else(|| panic!("pack {i} not detected"));
+        assert!(
+            d.mask_area_ratio > 0.99,
+            "pack {i}: ratio {}",
+            d.mask_area_ratio
+        );
+    }
+}
+
+#[test]
+fn upright_placement_keeps_every_part_top_face_up() {
+    let bin = bin_001();
+    let mut world = world_with(bin.clone());
+    let settings = DropSettings {
+        seed: 4,
+        drop_height: 0.1,
+        upright: Some(10f64.to_radians()),
+        settle: pickcell::sim::SettleSettings {
+            max_time: 3.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let r = world
+        .drop_objects(&[(ObjectSpec::auto_part(), 3)], &settings)
+        .unwrap();
+    assert_eq!(r.objects.len(), 3, "{r:?}");
+    assert!(r.settle.outside_bin.is_empty(), "{r:?}");
+    // Top face up: none turned over or on edge (one may lean on another, as measured: 38°).
+    for &i in &r.objects {
+        let z = world.object_pose(i).unwrap().rotation * Vector3::z();
+        assert!(z.z > 60f64.to_radians().cos(), "part {i}: z axis {z:?}");
+    }
+    // Poured instead, some of 8 parts land upside down or on edge.
+    let mut world = world_with(bin);
+    let poured = DropSettings {
+        upright: None,
+        ..settings.clone()
+    };
+    let r = world
+        .drop_objects(&[(ObjectSpec::auto_part(), 8)], &poured)
+        .unwrap();
+    assert!(r.objects.iter().any(|&i| {
+        (world.object_pose(i).unwrap().rotation * Vector3::z()).z < 60f64.to_radians().cos()
+    }));
+    let bad = DropSettings {
+        upright: Some(f64::NAN),
+        ..settings
+    };
+    assert!(bad.problems().iter().any(|p| p.contains("upright")));
+}
+
 /// Largest tracking errors measured on the 3 s quintic paths below (rad), per robot: gravity
 /// compensated at 1 kHz physics; without compensation; compensated with a 2 ms physics step
 /// under the 1 kHz control (interpolated). The bounds are about twice these.

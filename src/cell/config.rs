@@ -40,9 +40,21 @@ pub enum Gripper {
     ParallelJaw {
         max_opening: f64,
         finger_size: [f64; 3],
+        /// z of the fingertips in the TCP frame (m). 0 puts the tips at the TCP; a positive
+        /// value lets the fingers reach past it, so that the pads, not the tip edges, close on
+        /// a grasp point (a tube's axis).
+        #[serde(default)]
+        fingertip_z: f64,
+        /// Squeeze force of each finger (N); 20 unless given.
+        #[serde(default = "default_finger_force")]
+        force: f64,
     },
     /// A suction cup of this diameter (m).
     Suction { diameter: f64 },
+}
+
+fn default_finger_force() -> f64 {
+    20.0
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -242,14 +254,27 @@ impl SegmentLimits {
     }
 }
 
+/// Which way the TCP leaves the grasp (`[motion] lift`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LiftMode {
+    /// Back out along the approach axis (fingers around a part must).
+    Approach,
+    /// Straight up, against gravity (a suction cup may: a tilted part then does not drag along
+    /// a wall it leans on).
+    Up,
+}
+
 /// What the motion planner reads (issue 4).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotionConfig {
     /// Distance of the approach point from the grasp, back along the grasp z axis (m, seed 001:
     /// 0.10).
     pub approach_distance: f64,
-    /// Retreat along the approach axis after the grasp (m).
+    /// Retreat after the grasp (m).
     pub lift_distance: f64,
+    /// Direction of that retreat.
+    pub lift: LiftMode,
     /// CLIK / controller rate (Hz, default 1000).
     pub controller_rate_hz: f64,
     /// View → approach point.
@@ -592,7 +617,21 @@ impl CellConfig {
             Gripper::ParallelJaw {
                 max_opening,
                 finger_size,
+                fingertip_z,
+                force,
             } => {
+                if !(force.is_finite() && *force > 0.0) {
+                    p.push(format!(
+                        "tool.gripper.force: must be positive (N), got {force}"
+                    ));
+                }
+                if !fingertip_z.is_finite() || fingertip_z.abs() >= finger_size[2] {
+                    p.push(format!(
+                        "tool.gripper.fingertip_z: must be finite and shorter than the finger \
+                         length {}, got {fingertip_z}",
+                        finger_size[2]
+                    ));
+                }
                 if !(max_opening.is_finite() && *max_opening > 0.0) {
                     p.push(format!(
                         "tool.gripper.max_opening: must be positive, got {max_opening}"
@@ -951,6 +990,7 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
     let mut motion = MotionConfig {
         approach_distance: 0.10,
         lift_distance: 0.10,
+        lift: LiftMode::Approach,
         controller_rate_hz: 1000.0,
         far: SegmentLimits::FAR_DEFAULT,
         near: SegmentLimits::NEAR_DEFAULT,
@@ -961,6 +1001,9 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
         }
         if let Some(v) = s.opt(p, "lift_distance") {
             motion.lift_distance = v;
+        }
+        if let Some(v) = s.opt(p, "lift") {
+            motion.lift = v;
         }
         if let Some(v) = s.opt(p, "controller_rate_hz") {
             motion.controller_rate_hz = v;

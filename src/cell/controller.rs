@@ -94,9 +94,11 @@ pub struct ControllerSettings {
     pub avoid_for_attempts: u32,
     /// Two candidates within this distance are the same object (m).
     pub avoid_radius: f64,
-    /// Views in a row that see nothing before the bin counts as empty.
+    /// Views in a row that see nothing before the bin counts as empty (at least one per view
+    /// pose: each such view moves on to the cell's next view pose).
     pub empty_views_to_stop: u32,
-    /// Views in a row with objects but no feasible grasp before giving up.
+    /// Views in a row with objects but no feasible grasp before giving up (at least one per
+    /// view pose, as above).
     pub infeasible_views_to_stop: u32,
     /// Perception failures (errors, garbage) in a row before stopping.
     pub perception_failures_to_stop: u32,
@@ -369,10 +371,11 @@ impl<Io: CellIo> Run<'_, Io> {
         });
     }
 
-    fn view_q(&self) -> Result<Vec<f64>, Stop> {
-        self.cell
-            .view_configurations
-            .first()
+    /// The view pose `index` (modulo the cell's view poses).
+    fn view_q(&self, index: usize) -> Result<Vec<f64>, Stop> {
+        let views = &self.cell.view_configurations;
+        views
+            .get(index % views.len().max(1))
             .cloned()
             .ok_or_else(|| {
                 Stop::Cell(CellError::Build {
@@ -433,7 +436,13 @@ impl<Io: CellIo> Run<'_, Io> {
     }
 
     fn main_loop(&mut self) -> Result<StopReason, Stop> {
-        let view_q = self.view_q()?;
+        // Views that showed nothing graspable move on to the cell's next view pose; stopping
+        // takes at least one look from every view pose.
+        let mut view_index = 0usize;
+        self.view_q(0)?;
+        let n_views = self.cell.view_configurations.len() as u32;
+        let empty_to_stop = self.settings.empty_views_to_stop.max(n_views);
+        let infeasible_to_stop = self.settings.infeasible_views_to_stop.max(n_views);
         let mut empty_views = 0u32;
         let mut infeasible_views = 0u32;
         let mut perception_failures = 0u32;
@@ -448,6 +457,7 @@ impl<Io: CellIo> Run<'_, Io> {
             let review_attempt = match next {
                 Next::View => {
                     self.event("view", String::new());
+                    let view_q = self.view_q(view_index)?;
                     self.joint_move(&view_q, Phase::ToView)?;
                     0
                 }
@@ -474,7 +484,8 @@ impl<Io: CellIo> Run<'_, Io> {
                 empty_views += 1;
                 self.event("perceive", "nothing detected".into());
                 self.report.compute_time += t_compute.elapsed().as_secs_f64();
-                if empty_views >= self.settings.empty_views_to_stop {
+                view_index += 1;
+                if empty_views >= empty_to_stop {
                     return Ok(StopReason::BinEmpty);
                 }
                 next = Next::View;
@@ -500,12 +511,23 @@ impl<Io: CellIo> Run<'_, Io> {
             };
             if input.objects.is_empty() {
                 self.report.compute_time += t_compute.elapsed().as_secs_f64();
+                if self.expire_temporary_avoids(attempt_index) {
+                    // Avoidance is a preference: with nothing else in view, retry now rather
+                    // than wait for attempts that cannot happen.
+                    self.event(
+                        "select",
+                        format!("only avoided objects in view ({skipped}); retrying them"),
+                    );
+                    next = Next::PerceiveHere(review_attempt);
+                    continue;
+                }
                 let detail =
                     format!("all {skipped} detected objects are avoided after failed grasps");
                 self.event("select", detail.clone());
                 infeasible_views += 1;
                 self.report.infeasible_views += 1;
-                if infeasible_views >= self.settings.infeasible_views_to_stop {
+                view_index += 1;
+                if infeasible_views >= infeasible_to_stop {
                     return Ok(StopReason::NoFeasibleGrasp { detail });
                 }
                 next = Next::View;
@@ -557,9 +579,19 @@ impl<Io: CellIo> Run<'_, Io> {
                     );
                     next = Next::PerceiveHere(max);
                 }
+                PickMotion::None if skipped > 0 && self.expire_temporary_avoids(attempt_index) => {
+                    self.event(
+                        "select",
+                        format!(
+                            "nothing feasible besides {skipped} avoided object(s); retrying them"
+                        ),
+                    );
+                    next = Next::PerceiveHere(review_attempt);
+                }
                 PickMotion::None => {
                     infeasible_views += 1;
                     self.report.infeasible_views += 1;
+                    view_index += 1;
                     let detail = match pick.tried.last() {
                         Some(_) => {
                             let mut reasons: Vec<String> = Vec::new();
@@ -583,7 +615,7 @@ impl<Io: CellIo> Run<'_, Io> {
                         ),
                     };
                     self.event("plan", format!("nothing feasible: {detail}"));
-                    if infeasible_views >= self.settings.infeasible_views_to_stop {
+                    if infeasible_views >= infeasible_to_stop {
                         return Ok(StopReason::NoFeasibleGrasp { detail });
                     }
                     next = Next::View;
@@ -595,6 +627,7 @@ impl<Io: CellIo> Run<'_, Io> {
                     ..
                 } => {
                     infeasible_views = 0;
+                    view_index = 0;
                     let c = &pick.grasps.candidates[candidate];
                     let p = c.base_T_object.translation.vector;
                     let mut attempt = Attempt {
@@ -716,6 +749,19 @@ impl<Io: CellIo> Run<'_, Io> {
                 },
             }),
         }
+    }
+
+    /// Ends every temporary avoidance still active at `attempt` (permanent ones stay); whether
+    /// there was one.
+    fn expire_temporary_avoids(&mut self, attempt: u32) -> bool {
+        let mut any = false;
+        for a in &mut self.avoided {
+            if a.until_attempt > attempt && a.until_attempt != u32::MAX {
+                a.until_attempt = attempt;
+                any = true;
+            }
+        }
+        any
     }
 
     /// The perception input without the detections at avoided locations (estimated once here

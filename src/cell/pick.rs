@@ -52,6 +52,14 @@ pub fn plan_settings(cell: &Cell) -> Result<PlanSettings, CellError> {
     Ok(PlanSettings {
         approach_distance: m.approach_distance,
         lift_distance: m.lift_distance,
+        lift_direction: match m.lift {
+            crate::cell::config::LiftMode::Approach => None,
+            crate::cell::config::LiftMode::Up => {
+                // World up in base axes.
+                let up = cell.base_T_world().rotation * nalgebra::Vector3::z();
+                Some([up.x, up.y, up.z])
+            }
+        },
         far: limits(&m.far),
         near: limits(&m.near),
         t_a: m.far.duration,

@@ -40,13 +40,16 @@ pub struct CellScene {
     pub settings: CollisionConfig,
 }
 
-/// Tool geometry from the config's gripper. The config gives the fingers (or the cup diameter)
-/// only; the palm and the cup body are sized from them, as stated here.
-pub fn tool_geometry(gripper: &Gripper) -> ToolGeometry {
-    match *gripper {
+/// Tool geometry from the config's tool. The config gives the fingers (or the cup diameter)
+/// only; the palm and the cup body are sized from them, as stated here, and a cup's stem reaches
+/// back to the flange.
+pub fn tool_geometry(tool: &crate::cell::config::ToolConfig) -> ToolGeometry {
+    match tool.gripper {
         Gripper::ParallelJaw {
             max_opening,
             finger_size,
+            fingertip_z,
+            ..
         } => {
             // Config: [across the closing direction, thickness along it, length]; collision:
             // [thickness along x, width along y, length along z].
@@ -56,14 +59,17 @@ pub fn tool_geometry(gripper: &Gripper) -> ToolGeometry {
                 finger_size: [thickness, across, length],
                 // A palm as wide as the open fingers and 30 mm deep.
                 palm_size: [max_opening + 2.0 * thickness, across, 0.030],
-                fingertip_z: 0.0,
+                fingertip_z,
             })
         }
         Gripper::Suction { diameter } => ToolGeometry::SuctionCup(SuctionCup {
             cup_diameter: diameter,
             cup_length: 0.015,
             stem_diameter: 0.5 * diameter,
-            stem_length: 0.050,
+            // From the cup to the flange (the TCP's distance along its axis), at least 50 mm.
+            stem_length: (tool.flange_T_tcp.translation.vector.norm() - 0.015).max(0.050),
+            // As the sim's default cup (`sim::SuctionSpec::new`).
+            bellows_stroke: 0.005,
         }),
     }
 }
@@ -122,7 +128,7 @@ pub fn collision_scene(cell: &Cell) -> Result<CellScene, CellError> {
     statics.push(floor_part);
     let obstacles = ObstacleSet::from_primitives(&statics).map_err(build)?;
 
-    let tool_geometry = tool_geometry(&c.tool.gripper);
+    let tool_geometry = tool_geometry(&c.tool);
     let tool = ToolShapes::new(&tool_geometry, None).map_err(build)?;
     let camera = match &in_hand {
         Some(body) => Some(

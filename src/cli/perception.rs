@@ -179,8 +179,11 @@ pub fn check(a: &CheckArgs) -> Result<Outcome, CliError> {
         Gripper::ParallelJaw {
             max_opening,
             finger_size,
+            fingertip_z,
+            force,
         } => {
-            json!({"type": "parallel_jaw", "max_opening": max_opening, "finger_size": finger_size})
+            json!({"type": "parallel_jaw", "max_opening": max_opening,
+                   "finger_size": finger_size, "fingertip_z": fingertip_z, "force": force})
         }
         Gripper::Suction { diameter } => json!({"type": "suction", "diameter": diameter}),
     };

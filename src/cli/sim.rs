@@ -24,6 +24,13 @@ pub struct SimArgs {
     /// Objects dropped into the bin per episode (seed 000's scene has 25).
     #[arg(long, default_value_t = 5)]
     pub objects: usize,
+    /// How the objects go into the bin: `random` (poured: any orientation) or `upright` (top
+    /// face up within 10°, any yaw: placed by hand, as in seed 001's tests).
+    #[arg(long, default_value = "random")]
+    pub placement: String,
+    /// Release height of the objects above the bin floor (m).
+    #[arg(long, default_value_t = 0.8)]
+    pub drop_height: f64,
     /// Fault injection (TOML).
     #[arg(long)]
     pub faults: Option<PathBuf>,
@@ -164,6 +171,15 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             a.hold_time
         )));
     }
+    let upright = match a.placement.as_str() {
+        "random" => None,
+        "upright" => Some(10f64.to_radians()),
+        other => {
+            return Err(CliError::BadInput(format!(
+                "--placement: expected random or upright, got '{other}'"
+            )))
+        }
+    };
     let arm = match a.arm.as_str() {
         "multibody" => ArmKind::Multibody,
         "kinematic" => ArmKind::Kinematic,
@@ -182,6 +198,8 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
     let settings_for = |k: usize| {
         let mut s = EpisodeSettings::new(a.seed.wrapping_add(k as u64), a.objects);
         s.arm = arm;
+        s.drop.upright = upright;
+        s.drop.drop_height = a.drop_height;
         s.grasp.hold_time = a.hold_time;
         s.faults = faults.clone();
         s.dump_perception = a.dump_perception.clone();

@@ -139,6 +139,10 @@ pub struct SuctionCup {
     pub cup_length: f64,
     pub stem_diameter: f64,
     pub stem_length: f64,
+    /// The bellows at the lip (m, < `cup_length`): it folds when the lip is pressed on a face,
+    /// so the rigid cup starts this far behind the lip.
+    #[serde(default)]
+    pub bellows_stroke: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -189,6 +193,15 @@ impl ToolGeometry {
                 positive("cup_length", s.cup_length);
                 positive("stem_diameter", s.stem_diameter);
                 positive("stem_length", s.stem_length);
+                if !(s.bellows_stroke.is_finite()
+                    && s.bellows_stroke >= 0.0
+                    && s.bellows_stroke < s.cup_length)
+                {
+                    problems.push(format!(
+                        "bellows_stroke must be in [0, cup_length = {}), got {}",
+                        s.cup_length, s.bellows_stroke
+                    ));
+                }
             }
         }
         if problems.is_empty() {
@@ -242,10 +255,10 @@ impl ToolGeometry {
                 Ok(vec![
                     NamedPrimitive::new(
                         "suction.cup",
-                        at(0.0, 0.0, -0.5 * s.cup_length),
+                        at(0.0, 0.0, -0.5 * (s.cup_length + s.bellows_stroke)),
                         Primitive::Cylinder {
                             radius: 0.5 * s.cup_diameter,
-                            length: s.cup_length,
+                            length: s.cup_length - s.bellows_stroke,
                         },
                     ),
                     NamedPrimitive::new(

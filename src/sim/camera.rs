@@ -15,7 +15,9 @@
 //!   the keypoints of the generatrix facing the camera (seed 000's dynamic keypoints).
 //! - mask area ratio: over the object's surface samples that face the camera and are not hidden
 //!   by the object itself (its full mask if it were alone and the image unbounded), the fraction
-//!   that is inside the image and not occluded by anything else.
+//!   that is inside the image and not occluded by anything else, each sample weighted by the
+//!   image area it covers (area element × cos of the viewing angle × r / z³), as a mask's pixel
+//!   count weighs it: a plate's edges, seen at a grazing angle, count for almost nothing.
 //! - score: 0.6 + 0.4 × mask area ratio plus seeded noise, in [0, 1]; boxes bound the visible
 //!   samples and keypoints. Objects under `min_mask_area_ratio` are not detected.
 
@@ -395,8 +397,9 @@ impl SimCamera {
             let to_cam = |p_world: &Vector3<f64>| cam_T_world * Point3::from(*p_world);
 
             // Mask area ratio from the surface samples.
-            let mut full = 0usize;
+            let mut full = 0.0f64;
             let mut seen = 0usize;
+            let mut seen_area = 0.0f64;
             let mut bbox = [
                 f64::INFINITY,
                 f64::INFINITY,
@@ -409,25 +412,35 @@ impl SimCamera {
                 b[2] = b[2].max(uv[0]);
                 b[3] = b[3].max(uv[1]);
             };
-            for (p, nrm) in &world.surface[o.spec] {
-                let pw = (world_T_obj * Point3::from(*p)).coords;
-                let nw = world_T_obj.rotation * nrm;
-                if nw.dot(&(pw - origin)) >= 0.0 {
+            for sample in &world.surface[o.spec] {
+                let pw = (world_T_obj * Point3::from(sample.position)).coords;
+                let nw = world_T_obj.rotation * sample.normal;
+                let ray = pw - origin;
+                let r = ray.norm();
+                let cos_view = -nw.dot(&ray) / r.max(1e-12);
+                if cos_view <= 0.0 {
                     continue; // back-facing
                 }
                 let pc = to_cam(&pw).coords;
+                // Image area of the element: solid angle dA cos / r², times r³ / z³ off-axis.
+                let image_area = if pc.z > 1e-9 {
+                    sample.area * cos_view * r / pc.z.powi(3)
+                } else {
+                    0.0
+                };
                 let uv = self.color.project(&pc);
                 let in_image = uv.filter(|&[u, v]| self.color.contains(u, v));
                 if let Some(uv) = in_image.filter(|_| self.sees(world, &origin, &pw)) {
-                    full += 1;
+                    full += image_area;
                     seen += 1;
+                    seen_area += image_area;
                     grow(uv, &mut bbox);
                 } else if !self.self_hidden(world, &origin, &pw, index) {
-                    full += 1;
+                    full += image_area;
                 }
             }
-            let ratio = if full > 0 {
-                seen as f64 / full as f64
+            let ratio = if full > 0.0 {
+                (seen_area / full).min(1.0)
             } else {
                 0.0
             };

@@ -179,6 +179,8 @@ pub struct SimCell<'a> {
     restore_force: Option<f64>,
     /// At the last grip: the held object in the TCP frame (mm) and in the world (m).
     grip_offset: Option<([f64; 3], [f64; 3])>,
+    /// Why the last grip took nothing (the seal test's reason, or the fingers' state).
+    miss_reason: Option<String>,
     perception_calls: u32,
     attempt: u32,
 }
@@ -350,7 +352,8 @@ impl CellIo for SimCell<'_> {
         match &mut self.arm.tool {
             Some(SimTool::ParallelJaw(g)) => g.close(world),
             Some(SimTool::Suction(s)) => {
-                s.activate(world);
+                let check = s.activate(world);
+                self.miss_reason = check.reason.map(|r| format!("no seal: {r}"));
             }
             None => {
                 return Err(IoError {
@@ -431,6 +434,12 @@ impl CellIo for SimCell<'_> {
             cycle_time: 0.0,
             compute_time: 0.0,
         };
+        if monitor.is_none() {
+            truth.detail = self
+                .miss_reason
+                .take()
+                .unwrap_or_else(|| "nothing between the fingers when they closed".into());
+        }
         if let Some(m) = monitor {
             let r = m.finish(&self.world);
             truth.object = Some(m.object);
@@ -542,6 +551,7 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
         pending_slip: None,
         restore_force: None,
         grip_offset: None,
+        miss_reason: None,
         perception_calls: 0,
         attempt: 0,
     };
@@ -694,6 +704,13 @@ pub fn check_episode_settings(cell: &Cell, settings: &EpisodeSettings) -> Result
     if settings.objects == 0 {
         p.push("objects must be >= 1".into());
     }
+    p.extend(
+        settings
+            .drop
+            .problems()
+            .into_iter()
+            .map(|e| format!("drop.{e}")),
+    );
     if cell.view_configurations.is_empty() {
         p.push("the cell has no view pose".into());
     }

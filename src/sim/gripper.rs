@@ -345,18 +345,21 @@ impl SimTool {
             }
             ToolSpec::Suction(s) => {
                 invalid("suction cup", s.problems())?;
-                let cup = ColliderBuilder::cylinder(
-                    0.5 * s.cup_length as f32,
-                    0.5 * s.cup_diameter as f32,
-                )
-                .position(
-                    to_rapier(&(body_T_tcp * Pose::translation(0.0, 0.0, -0.5 * s.cup_length)))
-                        * RPose::rotation(RVector::X * std::f32::consts::FRAC_PI_2),
-                )
-                .density(0.0)
-                .friction(1.0)
-                .collision_groups(groups::robot())
-                .user_data(Owner::Tool(0).encode());
+                // The last `compliance` of the cup is the bellows, which folds when pressed on
+                // a face: the rigid collider stops that far behind the lip.
+                let rigid = (s.cup_length - s.compliance).max(0.2 * s.cup_length);
+                let cup =
+                    ColliderBuilder::cylinder(0.5 * rigid as f32, 0.5 * s.cup_diameter as f32)
+                        .position(
+                            to_rapier(
+                                &(body_T_tcp
+                                    * Pose::translation(0.0, 0.0, -s.cup_length + 0.5 * rigid)),
+                            ) * RPose::rotation(RVector::X * std::f32::consts::FRAC_PI_2),
+                        )
+                        .density(0.0)
+                        .friction(1.0)
+                        .collision_groups(groups::robot())
+                        .user_data(Owner::Tool(0).encode());
                 let stem = ColliderBuilder::cylinder(
                     0.5 * s.stem_length as f32,
                     0.5 * s.stem_diameter as f32,

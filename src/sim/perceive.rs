@@ -255,13 +255,19 @@ pub fn world_for_cell(cell: &Cell, settings: WorldSettings) -> Result<SimWorld, 
 }
 
 /// The cell's tool as a sim tool: the collision geometry of `cell::scene::tool_geometry` (same
-/// fingers, palm and cup) with the sim's default dynamics (20 N per finger, 60 kPa vacuum).
+/// fingers, palm and cup) with the config's finger force and otherwise the sim's default
+/// dynamics (60 kPa vacuum).
 pub fn tool_spec(cell: &Cell) -> ToolSpec {
-    match crate::cell::scene::tool_geometry(&cell.config.tool.gripper) {
+    match crate::cell::scene::tool_geometry(&cell.config.tool) {
         ToolGeometry::ParallelGripper(g) => {
             let mut s = ParallelJawSpec::new(g.max_opening, g.finger_size);
             s.palm_size = g.palm_size;
             s.fingertip_z = g.fingertip_z;
+            if let crate::cell::config::Gripper::ParallelJaw { force, .. } =
+                cell.config.tool.gripper
+            {
+                s.max_force = force;
+            }
             ToolSpec::ParallelJaw(s)
         }
         ToolGeometry::SuctionCup(c) => {
@@ -269,6 +275,7 @@ pub fn tool_spec(cell: &Cell) -> ToolSpec {
             s.cup_length = c.cup_length;
             s.stem_diameter = c.stem_diameter;
             s.stem_length = c.stem_length;
+            s.compliance = c.bellows_stroke;
             ToolSpec::Suction(s)
         }
     }

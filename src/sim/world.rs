@@ -537,7 +537,7 @@ impl ObjectSpec {
 
     /// About `n` points spread over the object's outer surface with their outward normals
     /// (object frame). Points inside another primitive of the object are left out.
-    pub fn surface_samples(&self, n: usize) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+    pub fn surface_samples(&self, n: usize) -> Vec<SurfaceSample> {
         let areas: Vec<f64> = self
             .shape
             .iter()
@@ -547,7 +547,7 @@ impl ObjectSpec {
         let mut out = Vec::new();
         for (i, s) in self.shape.iter().enumerate() {
             let count = ((n as f64) * areas[i] / total).round().max(4.0) as usize;
-            for (p, nrm) in sample_geometry(&s.geometry, count) {
+            for (p, nrm, area) in sample_geometry(&s.geometry, count) {
                 let p_obj = s.object_T_shape * nalgebra::Point3::from(p);
                 let n_obj = s.object_T_shape.rotation * nrm;
                 let covered = self.shape.iter().enumerate().any(|(j, o)| {
@@ -557,7 +557,11 @@ impl ObjectSpec {
                     }
                 });
                 if !covered {
-                    out.push((p_obj.coords, n_obj));
+                    out.push(SurfaceSample {
+                        position: p_obj.coords,
+                        normal: n_obj,
+                        area,
+                    });
                 }
             }
         }
@@ -635,8 +639,18 @@ fn fibonacci_sphere(n: usize) -> Vec<Vector3<f64>> {
         .collect()
 }
 
-/// About `n` surface points and outward normals of one primitive in its own frame.
-fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+/// A point on an object's surface (object frame) with its outward normal and the surface area
+/// it stands for (m²): masks weigh samples by their projected area, not by count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceSample {
+    pub position: Vector3<f64>,
+    pub normal: Vector3<f64>,
+    pub area: f64,
+}
+
+/// About `n` surface points, outward normals and area elements of one primitive in its own
+/// frame.
+fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f64>, f64)> {
     let mut out = Vec::with_capacity(n + 8);
     match g {
         ShapeGeometry::Box { size } => {
@@ -646,6 +660,7 @@ fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f6
                 let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
                 let na = (size[a] / h).ceil().max(1.0) as usize;
                 let nb = (size[b] / h).ceil().max(1.0) as usize;
+                let da = size[a] * size[b] / (na * nb) as f64;
                 for sign in [-1.0, 1.0] {
                     for i in 0..na {
                         for j in 0..nb {
@@ -655,7 +670,7 @@ fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f6
                             p[b] = ((j as f64 + 0.5) / nb as f64 - 0.5) * size[b];
                             let mut nrm = Vector3::zeros();
                             nrm[axis] = sign;
-                            out.push((p, nrm));
+                            out.push((p, nrm, da));
                         }
                     }
                 }
@@ -666,12 +681,13 @@ fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f6
             let h = (area / n as f64).sqrt();
             let n_around = ((2.0 * PI * radius / h).ceil() as usize).max(6);
             let n_along = ((length / h).ceil() as usize).max(1);
+            let da = 2.0 * PI * radius * length / (n_around * n_along) as f64;
             for i in 0..n_around {
                 let a = 2.0 * PI * (i as f64 + 0.5) / n_around as f64;
                 let nrm = Vector3::new(a.cos(), a.sin(), 0.0);
                 for j in 0..n_along {
                     let z = ((j as f64 + 0.5) / n_along as f64 - 0.5) * length;
-                    out.push((nrm * *radius + Vector3::new(0.0, 0.0, z), nrm));
+                    out.push((nrm * *radius + Vector3::new(0.0, 0.0, z), nrm, da));
                 }
             }
             let n_rings = ((radius / h).ceil() as usize).max(1);
@@ -679,11 +695,17 @@ fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f6
                 for r in 0..n_rings {
                     let rr = radius * (r as f64 + 0.5) / n_rings as f64;
                     let m = ((2.0 * PI * rr / h).ceil() as usize).max(3);
+                    let (r0, r1) = (
+                        radius * r as f64 / n_rings as f64,
+                        radius * (r + 1) as f64 / n_rings as f64,
+                    );
+                    let da = PI * (r1 * r1 - r0 * r0) / m as f64;
                     for k in 0..m {
                         let a = 2.0 * PI * (k as f64 + 0.5) / m as f64;
                         out.push((
                             Vector3::new(rr * a.cos(), rr * a.sin(), sign * 0.5 * length),
                             Vector3::new(0.0, 0.0, sign),
+                            da,
                         ));
                     }
                 }
@@ -692,13 +714,15 @@ fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f6
         ShapeGeometry::Capsule { radius, length } => {
             let sphere_n =
                 ((n as f64) * 4.0 * radius / (4.0 * radius + 2.0 * length)).ceil() as usize;
-            for d in fibonacci_sphere(sphere_n.max(8)) {
+            let sphere_n = sphere_n.max(8);
+            let da = 4.0 * PI * radius * radius / sphere_n as f64;
+            for d in fibonacci_sphere(sphere_n) {
                 let shift = if d.z >= 0.0 {
                     0.5 * length
                 } else {
                     -0.5 * length
                 };
-                out.push((d * *radius + Vector3::new(0.0, 0.0, shift), d));
+                out.push((d * *radius + Vector3::new(0.0, 0.0, shift), d, da));
             }
             if *length > 0.0 {
                 let side = ShapeGeometry::Cylinder {
@@ -708,13 +732,15 @@ fn sample_geometry(g: &ShapeGeometry, n: usize) -> Vec<(Vector3<f64>, Vector3<f6
                 out.extend(
                     sample_geometry(&side, n.saturating_sub(sphere_n).max(4))
                         .into_iter()
-                        .filter(|(_, nrm)| nrm.z.abs() < 0.5),
+                        .filter(|(_, nrm, _)| nrm.z.abs() < 0.5),
                 );
             }
         }
         ShapeGeometry::Sphere { radius } => {
-            for d in fibonacci_sphere(n.max(8)) {
-                out.push((d * *radius, d));
+            let count = n.max(8);
+            let da = 4.0 * PI * radius * radius / count as f64;
+            for d in fibonacci_sphere(count) {
+                out.push((d * *radius, d, da));
             }
         }
         ShapeGeometry::Mesh { .. } => {}
@@ -782,6 +808,10 @@ pub struct DropSettings {
     pub wall_margin: f64,
     /// Random poses tried per release before waiting one more interval.
     pub max_spawn_tries: usize,
+    /// `None`: uniformly random orientations (poured from a hopper). `Some(max_tilt)`: each
+    /// object's z axis within `max_tilt` (rad) of the bin's up, at a random yaw (parts put in
+    /// by hand, top face up, as in seed 001's tests).
+    pub upright: Option<f64>,
     pub settle: SettleSettings,
 }
 
@@ -793,6 +823,7 @@ impl Default for DropSettings {
             release_interval: 0.1,
             wall_margin: 0.005,
             max_spawn_tries: 50,
+            upright: None,
             settle: SettleSettings::default(),
         }
     }
@@ -806,6 +837,13 @@ impl DropSettings {
         non_negative(&mut p, "wall_margin", self.wall_margin);
         if self.max_spawn_tries == 0 {
             p.push("max_spawn_tries must be >= 1".into());
+        }
+        if let Some(t) = self.upright {
+            if !(t.is_finite() && (0.0..=PI).contains(&t)) {
+                p.push(format!(
+                    "upright: the largest tilt must be in [0, pi] rad, got {t}"
+                ));
+            }
         }
         p.extend(self.settle.problems());
         p
@@ -897,7 +935,7 @@ pub struct SimWorld {
     bin: BinSpec,
     pub specs: Vec<ObjectSpec>,
     /// Object-frame surface samples per spec (for mask area ratios).
-    pub(crate) surface: Vec<Vec<(Vector3<f64>, Vector3<f64>)>>,
+    pub(crate) surface: Vec<Vec<SurfaceSample>>,
     pub objects: Vec<SimObject>,
     steps: u64,
     /// Time and step count when `physics_dt` last changed (time = epoch + steps since × dt).
@@ -1339,7 +1377,10 @@ impl SimWorld {
                 for _ in 0..d.max_spawn_tries {
                     let x = (rng.random::<f64>() * 2.0 - 1.0) * hx;
                     let y = (rng.random::<f64>() * 2.0 - 1.0) * hy;
-                    let rot = random_rotation(&mut rng);
+                    let rot = match d.upright {
+                        None => random_rotation(&mut rng),
+                        Some(max_tilt) => upright_rotation(&mut rng, max_tilt),
+                    };
                     let bin_T_obj = Pose::from_parts(Translation3::new(x, y, d.drop_height), rot);
                     let world_T_obj = self.bin.world_T_bin * bin_T_obj;
                     if self.spawn_is_free(&spec, &world_T_obj)? {
@@ -1505,6 +1546,16 @@ fn collider_parts<'a>(
 }
 
 /// A uniformly random rotation (Shoemake's method).
+/// A random yaw about z, then a tilt of at most `max_tilt` about a random horizontal axis.
+fn upright_rotation(rng: &mut ChaCha8Rng, max_tilt: f64) -> UnitQuaternion<f64> {
+    let yaw = rng.random::<f64>() * 2.0 * PI;
+    let axis_angle = rng.random::<f64>() * 2.0 * PI;
+    let tilt = rng.random::<f64>() * max_tilt;
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(axis_angle.cos(), axis_angle.sin(), 0.0));
+    UnitQuaternion::from_axis_angle(&axis, tilt)
+        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+}
+
 pub(crate) fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
     let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
     let a = (1.0 - u1).sqrt();

@@ -35,8 +35,12 @@ pub enum AfterLift {
 pub struct GraspPathSpec {
     /// d of p_a = p_g − d z_g (m, > 0).
     pub approach_distance: f64,
-    /// How far the TCP backs out along the approach axis after the grasp (m, >= 0; 0 skips it).
+    /// How far the TCP backs out after the grasp (m, >= 0; 0 skips it).
     pub lift_distance: f64,
+    /// Direction of the lift (base frame, unit): `None` backs out along the approach axis (what
+    /// fingers around a part need); a suction cup can lift straight up instead, so that a tilted
+    /// part does not drag along a wall it leans on.
+    pub lift_direction: Option<Vector3<f64>>,
     /// Limits of the fast segments (view → approach, after-lift move).
     pub far: CartesianLimits,
     /// Limits of the slow segments near the object (approach → grasp, lift).
@@ -74,6 +78,13 @@ impl GraspPathSpec {
             l.is_finite() && l >= 0.0,
             format!("must be a finite distance >= 0 (m), got {l}"),
         );
+        if let Some(u) = self.lift_direction {
+            check(
+                "lift_direction",
+                u.iter().all(|v| v.is_finite()) && (u.norm() - 1.0).abs() < 1e-6,
+                format!("must be a unit vector, got {:?}", [u.x, u.y, u.z]),
+            );
+        }
         for (key, v) in [("t_a", self.t_a), ("t_f", self.t_f)] {
             if let Some(v) = v {
                 check(
@@ -235,8 +246,9 @@ impl GraspPath {
             Translation3::from(p_g - z_g * spec.approach_distance),
             base_T_grasp.rotation,
         );
+        let lift_dir = spec.lift_direction.unwrap_or(-z_g);
         let base_T_lift = Pose::from_parts(
-            Translation3::from(p_g - z_g * spec.lift_distance),
+            Translation3::from(p_g + lift_dir * spec.lift_distance),
             base_T_grasp.rotation,
         );
         let mut segments = vec![

@@ -69,8 +69,10 @@ impl ClikGains {
 pub struct PlanSettings {
     /// d of the approach point p_a = p_g − d z_g.
     pub approach_distance: f64,
-    /// How far the TCP backs out along the approach axis after the grasp (0: no lift).
+    /// How far the TCP backs out after the grasp (0: no lift).
     pub lift_distance: f64,
+    /// Lift direction in the base frame (unit); `None`: back along the approach axis.
+    pub lift_direction: Option<[f64; 3]>,
     /// Limits of the fast segments: view → approach, the move after the lift, the re-view arc.
     pub far: CartesianLimits,
     /// Limits of the slow segments near the object: approach → grasp and the lift.
@@ -104,6 +106,7 @@ impl Default for PlanSettings {
         PlanSettings {
             approach_distance: 0.10,
             lift_distance: 0.10,
+            lift_direction: None,
             far: CartesianLimits {
                 linear_velocity: 0.5,
                 linear_acceleration: 1.0,
@@ -171,6 +174,7 @@ impl PlanSettings {
         GraspPathSpec {
             approach_distance: self.approach_distance,
             lift_distance: self.lift_distance,
+            lift_direction: self.lift_direction.map(nalgebra::Vector3::from),
             far: self.far,
             near: self.near,
             t_a: self.t_a,
