@@ -428,3 +428,58 @@ fn errors_of_the_new_keys_name_their_key_paths() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_bobbin_no_grasp_reaches_is_nudged_away_from_its_wall() {
+    use pickcell::cell::{plan_nudge, NudgeSettings};
+    use pickcell::perception::{estimate_grasps, Capture};
+    let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let scene = collision_scene(&cell).unwrap();
+    let settings = plan_settings(&cell).unwrap();
+    let q0 = cell.view_configurations[0].clone();
+    // Along the +x wall, flanges touching it: no finger fits between tube and wall.
+    let x = 0.5 * cell.config.bin.inner_size[0] - 0.016;
+    let objects = in_bin(&cell, &[(x, 0.0, 0.016, FRAC_PI_2)]);
+    let cap = cell
+        .synthetic_capture(&q0, &objects, &SyntheticSettings::default())
+        .unwrap();
+    let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
+    let p = plan_pick(&cell, &scene, &cap.input, depth, &q0, &settings).unwrap();
+    assert!(!p.ok(), "a grasp planned at the wall: {:?}", p.motion);
+    let capture = Capture::new(&cap.input, Some(&cell.robot), depth).unwrap();
+    let grasps = estimate_grasps(&cell.perception, &capture).unwrap();
+    let nudge = NudgeSettings::default();
+    let n = plan_nudge(&cell, &scene, &grasps, &q0, &settings, &nudge)
+        .unwrap()
+        .unwrap_or_else(|r| panic!("no nudge: {r:?}"));
+    assert!(n.plan.is_ok() && n.collision.clear);
+    // Dragged towards −x of the bin (away from the +x wall), level.
+    let d_bin = cell.base_T_bin().rotation.inverse() * n.direction;
+    assert!(
+        (d_bin - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-9,
+        "{d_bin:?}"
+    );
+    // Pressing on the top of the tube (the keypoints' generatrix), 2 mm in.
+    let top = cell.base_T_world() * objects[0] * nalgebra::Point3::new(0.0, 0.0, 0.009);
+    assert!(
+        (n.press_point - top.coords).norm() < 0.006,
+        "press at {:?}, tube top at {:?}",
+        n.press_point,
+        top.coords
+    );
+    // In the middle of the bin nothing is nudged, and the reason says why.
+    let middle = in_bin(&cell, &[(0.0, 0.0, 0.016, FRAC_PI_2)]);
+    let cap = cell
+        .synthetic_capture(&q0, &middle, &SyntheticSettings::default())
+        .unwrap();
+    let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
+    let capture = Capture::new(&cap.input, Some(&cell.robot), depth).unwrap();
+    let grasps = estimate_grasps(&cell.perception, &capture).unwrap();
+    let reasons = plan_nudge(&cell, &scene, &grasps, &q0, &settings, &nudge)
+        .unwrap()
+        .unwrap_err();
+    assert!(
+        reasons.iter().any(|r| r.contains("from the nearest wall")),
+        "{reasons:?}"
+    );
+}

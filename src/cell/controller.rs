@@ -10,7 +10,7 @@
 //! `max_retries_per_object` times, with the object's location avoided for `avoid_for_attempts`
 //! attempts in between.
 
-use super::pick::{plan_pick, PickMotion};
+use super::pick::{plan_nudge, plan_pick, NudgeSettings, PickMotion};
 use super::scene::{check_motion, CellScene};
 use super::{Cell, CellError};
 use crate::perception::{estimate_grasps, Capture, DepthImage, PerceptionInput, PinholeCamera};
@@ -109,6 +109,11 @@ pub struct ControllerSettings {
     pub place_q: Vec<f64>,
     /// Transfer moves to the place pose and back.
     pub transfer: JointMoveSettings,
+    /// When no grasp of what is in view plans, nudge an object near a wall away from it (see
+    /// [`plan_nudge`]); `None` never nudges.
+    pub nudge: Option<NudgeSettings>,
+    /// Nudges in a row without a grasp attempt before an infeasible view counts as such.
+    pub max_nudges_in_a_row: u32,
 }
 
 impl ControllerSettings {
@@ -129,6 +134,8 @@ impl ControllerSettings {
                 dt: controller_dt,
                 ..JointMoveSettings::default()
             },
+            nudge: Some(NudgeSettings::default()),
+            max_nudges_in_a_row: 2,
         }
     }
 
@@ -166,6 +173,9 @@ impl ControllerSettings {
         }
         if let Err(e) = self.transfer.validate() {
             p.push(format!("transfer: {e}"));
+        }
+        if let Some(n) = &self.nudge {
+            p.extend(n.problems());
         }
         p
     }
@@ -248,6 +258,8 @@ pub struct Event {
 pub struct RunReport {
     pub attempts: Vec<Attempt>,
     pub reviews: u32,
+    /// Objects nudged away from a wall because no grasp planned.
+    pub nudges: u32,
     pub perception_failures: u32,
     /// Views with objects where no candidate planned.
     pub infeasible_views: u32,
@@ -317,6 +329,7 @@ pub fn run_controller<Io: CellIo>(
         report: RunReport {
             attempts: Vec::new(),
             reviews: 0,
+            nudges: 0,
             perception_failures: 0,
             infeasible_views: 0,
             stop: StopReason::AttemptBudget,
@@ -446,6 +459,7 @@ impl<Io: CellIo> Run<'_, Io> {
         let mut empty_views = 0u32;
         let mut infeasible_views = 0u32;
         let mut perception_failures = 0u32;
+        let mut nudges_in_a_row = 0u32;
         let mut next = Next::View;
         loop {
             if self.report.attempts.len() as u32 >= self.settings.max_attempts {
@@ -588,6 +602,14 @@ impl<Io: CellIo> Run<'_, Io> {
                     );
                     next = Next::PerceiveHere(review_attempt);
                 }
+                PickMotion::None
+                    if nudges_in_a_row < self.settings.max_nudges_in_a_row
+                        && self.settings.nudge.is_some()
+                        && self.try_nudge(&pick.grasps, &q0)? =>
+                {
+                    nudges_in_a_row += 1;
+                    next = Next::View;
+                }
                 PickMotion::None => {
                     infeasible_views += 1;
                     self.report.infeasible_views += 1;
@@ -627,6 +649,7 @@ impl<Io: CellIo> Run<'_, Io> {
                     ..
                 } => {
                     infeasible_views = 0;
+                    nudges_in_a_row = 0;
                     view_index = 0;
                     let c = &pick.grasps.candidates[candidate];
                     let p = c.base_T_object.translation.vector;
@@ -749,6 +772,44 @@ impl<Io: CellIo> Run<'_, Io> {
                 },
             }),
         }
+    }
+
+    /// Plans and flies a nudge of an object near a wall; whether one was made.
+    fn try_nudge(
+        &mut self,
+        grasps: &crate::perception::GraspReport,
+        q0: &[f64],
+    ) -> Result<bool, Stop> {
+        let Some(settings) = self.settings.nudge else {
+            return Ok(false);
+        };
+        let t = Instant::now();
+        let nudge = plan_nudge(self.cell, self.scene, grasps, q0, self.plan, &settings)?;
+        self.report.compute_time += t.elapsed().as_secs_f64();
+        let n = match nudge {
+            Ok(n) => n,
+            Err(reasons) => {
+                self.event("nudge", format!("no nudge: {}", reasons.join("; ")));
+                return Ok(false);
+            }
+        };
+        let d = n.direction;
+        self.event(
+            "nudge",
+            format!(
+                "object {}: no grasp plans; pressing on it and dragging it {:.0} mm along \
+                 [{:.2}, {:.2}, {:.2}] away from the wall",
+                n.object_id,
+                settings.drag * 1e3,
+                d.x,
+                d.y,
+                d.z
+            ),
+        );
+        let samples = &n.plan.result.samples;
+        self.io.execute(samples, 0..samples.len())?;
+        self.report.nudges += 1;
+        Ok(true)
     }
 
     /// Ends every temporary avoidance still active at `attempt` (permanent ones stay); whether

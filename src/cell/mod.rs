@@ -17,7 +17,8 @@ pub use controller::{
     GripSensor, IoError, Perception, PickOutcome, RunReport, StopReason,
 };
 pub use pick::{
-    plan_pick, plan_settings, ObjectAlternatives, PickMotion, PickPlan, RejectedCandidate,
+    plan_nudge, plan_pick, plan_settings, NudgePlan, NudgeSettings, ObjectAlternatives, PickMotion,
+    PickPlan, RejectedCandidate,
 };
 pub use scene::{
     check_grasp_motion, check_motion, collision_scene, neighbour_shapes, CellScene,

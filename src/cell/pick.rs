@@ -393,3 +393,175 @@ pub fn plan_pick(
         collision: None,
     })
 }
+
+/// A planned nudge: the tool pressed lightly on top of an object that no grasp reaches (a
+/// bobbin along a wall, where a finger would have to go between tube and wall) and dragged
+/// away from the nearest wall, which rolls or slides it into the open; then back to the view.
+#[derive(Debug, Clone)]
+pub struct NudgePlan {
+    pub object_id: u64,
+    /// Where the tool presses (base frame) and the unit drag direction (base frame, level).
+    pub press_point: Vector3<f64>,
+    pub direction: Vector3<f64>,
+    pub plan: GraspPlan,
+    pub collision: MotionCollision,
+}
+
+/// How a nudge presses and drags.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct NudgeSettings {
+    /// How far the tool tip goes below the top of the object (m).
+    pub press_depth: f64,
+    /// Drag length (m).
+    pub drag: f64,
+    /// Only objects whose centre is this close to a wall are nudged (m).
+    pub max_wall_distance: f64,
+}
+
+impl Default for NudgeSettings {
+    fn default() -> Self {
+        NudgeSettings {
+            press_depth: 0.002,
+            drag: 0.04,
+            max_wall_distance: 0.06,
+        }
+    }
+}
+
+impl NudgeSettings {
+    pub fn problems(&self) -> Vec<String> {
+        let mut p = Vec::new();
+        for (k, v) in [
+            ("press_depth", self.press_depth),
+            ("drag", self.drag),
+            ("max_wall_distance", self.max_wall_distance),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                p.push(format!("nudge.{k} must be a finite number >= 0, got {v}"));
+            }
+        }
+        p
+    }
+}
+
+/// Plans a nudge of the first candidate (in rank order) that lies within
+/// `max_wall_distance` of a wall: the tool straight down over the centroid of the object's
+/// model keypoints (which lie on its visible top), the fingers (if any) straddling that point
+/// across the drag, pressed `press_depth` in, then dragged `drag` away from the nearest wall.
+/// `Err(reasons)`, one per candidate, when no candidate is near a wall or no such motion plans
+/// clear of the cell.
+pub fn plan_nudge(
+    cell: &Cell,
+    scene: &CellScene,
+    grasps: &GraspReport,
+    q0: &[f64],
+    settings: &PlanSettings,
+    nudge: &NudgeSettings,
+) -> Result<Result<NudgePlan, Vec<String>>, CellError> {
+    let model = &cell.perception.model;
+    if model.keypoints.is_empty() {
+        return Ok(Err(vec![
+            "the object model has no keypoints to press on".into()
+        ]));
+    }
+    let view = match cell
+        .view_configurations
+        .first()
+        .and_then(|q| cell.base_T_tcp(q))
+    {
+        Some(v) => v,
+        None => return Ok(Err(vec!["no view pose to return to".into()])),
+    };
+    let mut reasons = Vec::new();
+    let up = cell.up_base();
+    let base_T_bin = cell.base_T_bin();
+    let bin_T_base = base_T_bin.inverse();
+    let [lx, ly] = cell.config.bin.inner_size;
+    let tip_z = match scene.tool_geometry {
+        crate::collision::ToolGeometry::ParallelGripper(g) => g.fingertip_z,
+        crate::collision::ToolGeometry::SuctionCup(_) => 0.0,
+    };
+    let mut seen = Vec::new();
+    for c in &grasps.candidates {
+        if seen.contains(&c.object_id) {
+            continue;
+        }
+        seen.push(c.object_id);
+        let centroid = model
+            .keypoints
+            .iter()
+            .map(|k| (c.base_T_object * nalgebra::Point3::from(k.position)).coords)
+            .sum::<Vector3<f64>>()
+            / model.keypoints.len() as f64;
+        // Nearest wall, in bin coordinates: its inward normal is the drag direction.
+        let p_bin = bin_T_base * nalgebra::Point3::from(centroid);
+        let walls = [
+            (0.5 * lx - p_bin.x, Vector3::new(-1.0, 0.0, 0.0)),
+            (0.5 * lx + p_bin.x, Vector3::new(1.0, 0.0, 0.0)),
+            (0.5 * ly - p_bin.y, Vector3::new(0.0, -1.0, 0.0)),
+            (0.5 * ly + p_bin.y, Vector3::new(0.0, 1.0, 0.0)),
+        ];
+        let Some(&(wall_distance, inward)) = walls.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else {
+            continue;
+        };
+        if wall_distance > nudge.max_wall_distance {
+            reasons.push(format!(
+                "object {}: {:.0} mm from the nearest wall (nudges within {:.0} mm)",
+                c.object_id,
+                wall_distance * 1e3,
+                nudge.max_wall_distance * 1e3
+            ));
+            continue;
+        }
+        let d = base_T_bin.rotation * inward;
+        let d = (d - up * d.dot(&up)).normalize();
+        let press = centroid - up * nudge.press_depth;
+        let tcp = press + up * tip_z;
+        let mut s = settings.clone();
+        s.lift_direction = Some([d.x, d.y, d.z]);
+        s.lift_distance = nudge.drag;
+        // TCP straight down, its x (the closing direction) across the drag, either way round.
+        for sign in [1.0, -1.0] {
+            let z = -up;
+            let x = up.cross(&d).normalize() * sign;
+            let y = z.cross(&x);
+            let base_T_press = crate::perception::model::frame_from_axes(&tcp, &x, &y, &z);
+            let after = AfterLift::ToView(view);
+            let plan = match plan_grasp(&cell.robot, q0, &base_T_press, &after, &s) {
+                Ok(p) if p.is_ok() => p,
+                Ok(p) => {
+                    reasons.push(format!(
+                        "object {}: {}",
+                        c.object_id,
+                        p.result.status.describe()
+                    ));
+                    continue;
+                }
+                Err(e) => {
+                    reasons.push(format!("object {}: {e}", c.object_id));
+                    continue;
+                }
+            };
+            let collision = check_motion(cell, scene, &plan.result.samples, None)?;
+            if !collision.clear {
+                reasons.push(format!(
+                    "object {}: collision: {}",
+                    c.object_id,
+                    collision.describe()
+                ));
+                continue;
+            }
+            return Ok(Ok(NudgePlan {
+                object_id: c.object_id,
+                press_point: press,
+                direction: d,
+                plan,
+                collision,
+            }));
+        }
+    }
+    if reasons.is_empty() {
+        reasons.push("no estimated object to nudge".into());
+    }
+    Ok(Err(reasons))
+}

@@ -120,6 +120,7 @@ pub fn total_json(reports: &[EpisodeReport], wall: f64) -> Value {
         "failures_by_cause": causes,
         "slipped": sum(&|r| r.slipped as f64) as usize,
         "reviews": sum(&|r| r.reviews as f64) as u64,
+        "nudges": sum(&|r| r.nudges as f64) as u64,
         "perception_failures": sum(&|r| r.perception_failures as f64) as u64,
         "collisions": sum(&|r| r.collisions as f64) as usize,
         "limit_violations": sum(&|r| r.limit_violations as f64) as u64,

@@ -106,6 +106,9 @@ pub struct AttemptTruth {
     pub estimate_error_mm: Option<f64>,
     /// The controller's view of the same attempt.
     pub controller_outcome: String,
+    /// The grasp the controller used and which alternative of it (`as_detected`, `tilted`, ...).
+    pub grasp: String,
+    pub variant: String,
     pub cycle_time: f64,
     pub compute_time: f64,
 }
@@ -133,6 +136,8 @@ pub struct EpisodeReport {
     /// Attempts whose object moved in the grasp beyond the slip limits (held or not).
     pub slipped: usize,
     pub reviews: u32,
+    /// Objects nudged away from a wall when no grasp planned.
+    pub nudges: u32,
     pub perception_failures: u32,
     /// Robot–bin (and table) contact events during execution.
     pub collisions: usize,
@@ -431,6 +436,8 @@ impl CellIo for SimCell<'_> {
             object_at_grip: self.grip_offset.map(|(_, p)| p),
             estimate_error_mm: None,
             controller_outcome: String::new(),
+            grasp: String::new(),
+            variant: String::new(),
             cycle_time: 0.0,
             compute_time: 0.0,
         };
@@ -590,6 +597,8 @@ fn report(
     let mut truths = io.truths;
     for (t, a) in truths.iter_mut().zip(&run.attempts) {
         t.controller_outcome = a.outcome.cause().into();
+        t.grasp = a.grasp.clone();
+        t.variant = a.variant.into();
         t.cycle_time = a.end_time - a.start_time;
         t.compute_time = a.compute_time;
         if let Some(p) = t.object_at_grip {
@@ -618,6 +627,8 @@ fn report(
             object_at_grip: None,
             estimate_error_mm: None,
             controller_outcome: a.outcome.cause().into(),
+            grasp: a.grasp.clone(),
+            variant: a.variant.into(),
             cycle_time: a.end_time - a.start_time,
             compute_time: a.compute_time,
         });
@@ -652,6 +663,7 @@ fn report(
         failures_by_cause,
         slipped: truths.iter().filter(|t| t.slipped).count(),
         reviews: run.reviews,
+        nudges: run.nudges,
         perception_failures: run.perception_failures,
         collisions: io.collisions.len(),
         collision_events: io.collisions,
