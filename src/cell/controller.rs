@@ -8,7 +8,9 @@
 //! fault in perception can make a pick fail but cannot make the arm leave its limits or drive
 //! into the bin. A failed grasp (the gripper sensor says nothing is held) is retried up to
 //! `max_retries_per_object` times, with the object's location avoided for `avoid_for_attempts`
-//! attempts in between.
+//! attempts in between (or until only avoided objects are in view). A view with nothing
+//! detected or nothing feasible moves on to the next of the cell's view poses; when nothing
+//! plans and an object lies near a wall, it is nudged away from it ([`plan_nudge`]).
 
 use super::pick::{plan_nudge, plan_pick, NudgeSettings, PickMotion};
 use super::scene::{check_motion, CellScene};

@@ -836,6 +836,9 @@ pub struct GraspMonitor {
     pub settings: GraspSettings,
     pub object: usize,
     tcp_T_object: Pose,
+    /// The object's symmetry axis (object frame): a turn about it changes nothing, so it is
+    /// not counted as a turn in the fingers.
+    symmetry_axis: Option<Vector3<f64>>,
     tcp_z0: f64,
     obj_z0: f64,
     t0: f64,
@@ -855,10 +858,17 @@ impl GraspMonitor {
     ) -> Result<GraspMonitor, SimError> {
         let obj = world.object_pose(object)?;
         let tcp = arm.tcp_pose(world);
+        let symmetry_axis = world
+            .objects
+            .get(object)
+            .and_then(|o| world.specs.get(o.spec))
+            .and_then(|s| s.symmetry_axis)
+            .and_then(|a| a.try_normalize(1e-12));
         Ok(GraspMonitor {
             settings,
             object,
             tcp_T_object: tcp.inverse() * obj,
+            symmetry_axis,
             tcp_z0: tcp.translation.z,
             obj_z0: obj.translation.z,
             t0: world.time(),
@@ -886,7 +896,11 @@ impl GraspMonitor {
         let tcp = arm.tcp_pose(world);
         let rel = tcp.inverse() * obj;
         let drift = (rel.translation.vector - self.tcp_T_object.translation.vector).norm();
-        let angle = (self.tcp_T_object.rotation.inverse() * rel.rotation).angle();
+        let turn = self.tcp_T_object.rotation.inverse() * rel.rotation;
+        let angle = match self.symmetry_axis {
+            Some(a) => swing_angle(&turn, &a),
+            None => turn.angle(),
+        };
         self.max_slip = self.max_slip.max(drift);
         self.max_slip_angle = self.max_slip_angle.max(angle);
         self.tcp_rise = tcp.translation.z - self.tcp_z0;
@@ -959,6 +973,19 @@ impl GraspMonitor {
     }
 }
 
+/// Angle of `q` once its twist about the unit `axis` is taken out (swing–twist split).
+fn swing_angle(q: &nalgebra::UnitQuaternion<f64>, axis: &Vector3<f64>) -> f64 {
+    let v = q.imag();
+    let along = axis * v.dot(axis);
+    let twist = nalgebra::Quaternion::new(q.w, along.x, along.y, along.z);
+    if twist.norm() < 1e-12 {
+        // A half turn about an axis across the symmetry axis: all swing.
+        return q.angle();
+    }
+    let twist = nalgebra::UnitQuaternion::from_quaternion(twist);
+    (q * twist.inverse()).angle()
+}
+
 /// Lifts a grasped object along `reference(t)` (joint positions and velocities, t from 0 to
 /// `lift_duration`) at the control period `control_dt`, then holds the last reference for
 /// `settings.hold_time`, monitoring the grasp throughout. Stops early once the object is lost.
@@ -1006,4 +1033,24 @@ pub fn lift_and_hold(
         }
     }
     Ok(monitor.finish(world))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::swing_angle;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    #[test]
+    fn a_turn_about_the_symmetry_axis_is_not_a_swing() {
+        let x = Vector3::x();
+        let twist = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.9);
+        assert!(swing_angle(&twist, &x) < 1e-12);
+        let swing = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.3);
+        assert!((swing_angle(&swing, &x) - 0.3).abs() < 1e-12);
+        // Swing after twist: only the swing counts.
+        assert!((swing_angle(&(swing * twist), &x) - 0.3).abs() < 1e-12);
+        // A half turn across the axis is all swing.
+        let flip = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+        assert!((swing_angle(&flip, &x) - std::f64::consts::PI).abs() < 1e-9);
+    }
 }
