@@ -92,6 +92,7 @@ fn same_seed_same_report() {
 /// The multibody arm stands where the cell puts it (regression: rapier's multibody forward
 /// kinematics used to drop the loader's shift to `world_T_base`).
 #[test]
+#[allow(non_snake_case)]
 fn multibody_arm_stands_at_world_T_base() {
     use pickcell::sim::perceive::{arm_for_cell, world_for_cell};
     use pickcell::sim::{ArmSettings, WorldSettings};
