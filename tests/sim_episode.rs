@@ -189,6 +189,8 @@ fn sim_command_writes_reports_and_splits_shards() {
         &["--shard", "2/2"][..],
         &["--objects", "0"],
         &["--arm", "wobbly"],
+        &["--placement", "stacked"],
+        &["--drop-height", "-0.2"],
     ] {
         let o = run(bad);
         assert_eq!(
