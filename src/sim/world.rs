@@ -91,6 +91,11 @@ pub struct WorldSettings {
     /// with `solver_iterations`: each iteration costs it 13-19 µs (the multibody dominates the
     /// step), while piles and grasps need the accuracy.
     pub object_extra_solver_iterations: usize,
+    /// PGS iterations inside each solver substep (rapier's default: 1). With 1, friction
+    /// between the PD multibody arm's finger links and a grasped object does not converge: the
+    /// object creeps out of a 20 N grip at mm/s while nothing else touches it (3 of 4 seed-000
+    /// attempts held); 3 holds (49 of 49 on the same episodes).
+    pub pgs_iterations: usize,
     /// Objects may fall asleep once at rest (worth 1.3× in the measured scene).
     pub objects_can_sleep: bool,
     /// Continuous collision detection on objects (thin packs falling at 4 m/s move 4 mm per step).
@@ -128,6 +133,7 @@ impl Default for WorldSettings {
             gravity: [0.0, 0.0, -9.81],
             solver_iterations: 2,
             object_extra_solver_iterations: 2,
+            pgs_iterations: 3,
             objects_can_sleep: true,
             object_ccd: true,
             object_angular_damping: 0.5,
@@ -154,6 +160,9 @@ impl WorldSettings {
         }
         if !self.gravity.iter().all(|g| g.is_finite()) {
             p.push(format!("gravity must be finite, got {:?}", self.gravity));
+        }
+        if self.pgs_iterations == 0 {
+            p.push("pgs_iterations must be >= 1".into());
         }
         if self.solver_iterations == 0 {
             p.push("solver_iterations must be >= 1".into());
@@ -985,6 +994,7 @@ impl SimWorld {
                 settings.contact_damping_ratio as f32,
             );
         let ip = &mut physics.integration_parameters;
+        ip.num_internal_pgs_iterations = settings.pgs_iterations;
         ip.contact_recycling = settings.contact_recycle_distance > 0.0;
         ip.normalized_contact_recycle_distance =
             (settings.contact_recycle_distance / settings.length_unit) as f32;
