@@ -652,42 +652,64 @@ fn a_keypoint_under_another_object_is_occluded() {
 }
 
 #[test]
-fn a_neighbour_touching_a_plate_edge_leaves_its_mask_whole() {
-    // Two packs side by side on the floor, 0.3 mm apart: each hides the other's facing edge
-    // (2 mm tall), which a mask pixel count barely sees. Counted by surface samples instead
-    // of projected area, the edges would weigh 17 % of a pack and the ratio drop to ~0.91.
+fn a_block_hiding_only_a_plate_edge_leaves_its_mask_whole() {
+    // A pack on the floor seen obliquely (camera 0.3 m to its +x side, 0.5 m up), its +x edge
+    // (2 mm tall, facing the camera) hidden behind a 6 mm block 2 mm in front of it (beyond
+    // the 1 mm occlusion tolerance); the top face's samples stay in view. A mask's pixel count barely sees the edge; counted by surface
+    // samples instead of projected area, the edge would weigh 9 % and the ratio drop to ~0.91.
     let bin = bin_000();
     let mut world = world_with(bin.clone());
     let floor = 0.82;
-    let a = world
+    let x = 0.33;
+    let pack = world
         .add_object(
             &ObjectSpec::usb_pack(),
-            &Pose::translation(0.38 - 0.0507, 0.0, floor + 0.002),
-        )
-        .unwrap();
-    let b = world
-        .add_object(
-            &ObjectSpec::usb_pack(),
-            &Pose::translation(0.38 + 0.0507, 0.0, floor + 0.002),
+            &Pose::translation(x, 0.0, floor + 0.002),
         )
         .unwrap();
     world.run_for(0.2);
-    let mut cam = camera_above(&bin, 0.5);
-    cam.noise = CaptureNoise::none();
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let cap = cam.capture(&world, None, &mut rng).unwrap();
-    for i in [a, b] {
-        let d = cap
-            .detections
-            .iter()
-            .find(|d| d.truth.object == i)
-            .unwrap_or_else(|| panic!("pack {i} not detected"));
-        assert!(
-            d.mask_area_ratio > 0.99,
-            "pack {i}: ratio {}",
-            d.mask_area_ratio
+    let cam_pose = || {
+        let tilt = (0.3f64).atan2(0.5);
+        pose(
+            x + 0.3,
+            0.0,
+            floor + 0.5,
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt)
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI),
+        )
+    };
+    let ratio = |world: &SimWorld| {
+        let color = CameraView::with_fov(640, 480, 60f64.to_radians());
+        let mut cam = SimCamera::new(
+            CameraMount::Fixed {
+                world_T_cam: cam_pose(),
+            },
+            color,
         );
-    }
+        cam.noise = CaptureNoise::none();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let cap = cam.capture(world, None, &mut rng).unwrap();
+        cap.detections
+            .iter()
+            .find(|d| d.truth.object == pack)
+            .map(|d| d.mask_area_ratio)
+            .unwrap_or_else(|| panic!("pack not detected"))
+    };
+    let alone = ratio(&world);
+    assert!(alone > 0.999, "alone: {alone}");
+    world
+        .add_static_box(
+            &Pose::translation(x + 0.0505 + 0.004, 0.0, floor + 0.003),
+            [0.004, 0.13, 0.006],
+            0.5,
+        )
+        .unwrap();
+    world.run_for(0.01);
+    let blocked = ratio(&world);
+    assert!(
+        blocked > 0.98 && blocked < 0.9995,
+        "edge hidden: ratio {blocked} (alone {alone})"
+    );
 }
 
 #[test]
