@@ -429,10 +429,21 @@ fn errors_of_the_new_keys_name_their_key_paths() {
     );
 }
 
+/// The ranked grasps of a noise-free synthetic view of `objects` from the first view pose.
+fn grasps_seen(cell: &Cell, objects: &[Pose]) -> pickcell::perception::GraspReport {
+    use pickcell::perception::{estimate_grasps, Capture};
+    let q0 = &cell.view_configurations[0];
+    let cap = cell
+        .synthetic_capture(q0, objects, &SyntheticSettings::default())
+        .unwrap();
+    let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
+    let capture = Capture::new(&cap.input, Some(&cell.robot), depth).unwrap();
+    estimate_grasps(&cell.perception, &capture).unwrap()
+}
+
 #[test]
 fn a_bobbin_no_grasp_reaches_is_nudged_away_from_its_wall() {
     use pickcell::cell::{plan_nudge, NudgeSettings};
-    use pickcell::perception::{estimate_grasps, Capture};
     let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
     let scene = collision_scene(&cell).unwrap();
     let settings = plan_settings(&cell).unwrap();
@@ -446,8 +457,7 @@ fn a_bobbin_no_grasp_reaches_is_nudged_away_from_its_wall() {
     let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
     let p = plan_pick(&cell, &scene, &cap.input, depth, &q0, &settings).unwrap();
     assert!(!p.ok(), "a grasp planned at the wall: {:?}", p.motion);
-    let capture = Capture::new(&cap.input, Some(&cell.robot), depth).unwrap();
-    let grasps = estimate_grasps(&cell.perception, &capture).unwrap();
+    let grasps = grasps_seen(&cell, &objects);
     let nudge = NudgeSettings::default();
     let n = plan_nudge(&cell, &scene, &grasps, &q0, &settings, &nudge)
         .unwrap()
@@ -469,12 +479,7 @@ fn a_bobbin_no_grasp_reaches_is_nudged_away_from_its_wall() {
     );
     // In the middle of the bin nothing is nudged, and the reason says why.
     let middle = in_bin(&cell, &[(0.0, 0.0, 0.016, FRAC_PI_2)]);
-    let cap = cell
-        .synthetic_capture(&q0, &middle, &SyntheticSettings::default())
-        .unwrap();
-    let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
-    let capture = Capture::new(&cap.input, Some(&cell.robot), depth).unwrap();
-    let grasps = estimate_grasps(&cell.perception, &capture).unwrap();
+    let grasps = grasps_seen(&cell, &middle);
     let reasons = plan_nudge(&cell, &scene, &grasps, &q0, &settings, &nudge)
         .unwrap()
         .unwrap_err();

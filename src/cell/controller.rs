@@ -595,24 +595,27 @@ impl<Io: CellIo> Run<'_, Io> {
                     );
                     next = Next::PerceiveHere(max);
                 }
-                PickMotion::None if skipped > 0 && self.expire_temporary_avoids(attempt_index) => {
-                    self.event(
-                        "select",
-                        format!(
-                            "nothing feasible besides {skipped} avoided object(s); retrying them"
-                        ),
-                    );
-                    next = Next::PerceiveHere(review_attempt);
-                }
-                PickMotion::None
-                    if nudges_in_a_row < self.settings.max_nudges_in_a_row
-                        && self.settings.nudge.is_some()
-                        && self.try_nudge(&pick.grasps, &q0)? =>
-                {
-                    nudges_in_a_row += 1;
-                    next = Next::View;
-                }
                 PickMotion::None => {
+                    // In order: retry what is only avoided for a while, else nudge an object
+                    // off a wall, else count the view as infeasible.
+                    if skipped > 0 && self.expire_temporary_avoids(attempt_index) {
+                        self.event(
+                            "select",
+                            format!(
+                                "nothing feasible besides {skipped} avoided object(s); \
+                                 retrying them"
+                            ),
+                        );
+                        next = Next::PerceiveHere(review_attempt);
+                        continue;
+                    }
+                    if nudges_in_a_row < self.settings.max_nudges_in_a_row
+                        && self.try_nudge(&pick.grasps, &q0)?
+                    {
+                        nudges_in_a_row += 1;
+                        next = Next::View;
+                        continue;
+                    }
                     infeasible_views += 1;
                     self.report.infeasible_views += 1;
                     view_index += 1;
