@@ -149,3 +149,83 @@ fn the_approach_sweep_catches_what_the_grasp_pose_check_cannot() {
     );
     assert!(m.neighbours == vec!["object_9.shape0".to_string()]);
 }
+
+/// Least distance from the open fingers (and palm), with the TCP on grasp `g`, to the parts of
+/// the object that do not contain the grasp point (a pin's neighbours: the boss, the plate).
+fn open_tool_clearance_beside(cell: &Cell, g: usize) -> f64 {
+    use pickcell::collision::{check_tool_pose, NamedPrimitive, ObstacleSet, PoseCheckSettings};
+    use pickcell::collision::{Primitive, ToolShapes};
+    let model = &cell.config.object;
+    let object_T_grasp = model.grasps[g].object_T_grasp;
+    let grasp_point = object_T_grasp.translation.vector;
+    let others: Vec<NamedPrimitive> = model
+        .shape
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| {
+            // The shape holding the grasp point is what the fingers close on.
+            let local = s.object_T_shape.inverse() * nalgebra::Point3::from(grasp_point);
+            match s.geometry {
+                pickcell::model::ShapeGeometry::Cylinder { radius, length } => {
+                    local.x.hypot(local.y) > radius || local.z.abs() > 0.5 * length
+                }
+                pickcell::model::ShapeGeometry::Box { size } => {
+                    (0..3).any(|k| local[k].abs() > 0.5 * size[k])
+                }
+                _ => true,
+            }
+        })
+        .map(|(i, s)| {
+            NamedPrimitive::new(
+                format!("shape[{i}]"),
+                s.object_T_shape,
+                Primitive::from_link_geometry("object", &s.geometry).unwrap(),
+            )
+        })
+        .collect();
+    assert!(others.len() < model.shape.len(), "grasp {g} is in no shape");
+    let obstacles = ObstacleSet::from_primitives(&others).unwrap();
+    let tool = pickcell::cell::tool_geometry(&cell.config.tool);
+    let shapes = ToolShapes::new(&tool, None).unwrap();
+    let r = check_tool_pose(
+        &shapes,
+        &object_T_grasp,
+        &[&obstacles],
+        &PoseCheckSettings::default(),
+    )
+    .unwrap();
+    r.min_distance
+}
+
+#[test]
+fn the_open_fingers_clear_the_cover_beside_every_pin() {
+    let cell = Cell::resolve("panda_auto_parts").unwrap();
+    for (g, grasp) in cell.config.object.grasps.iter().enumerate() {
+        let d = open_tool_clearance_beside(&cell, g);
+        assert!(
+            d >= 0.005,
+            "grasp '{}': open tool {d} m from the part",
+            grasp.name
+        );
+    }
+    // Opened to the hand's full 80 mm, the inner finger of a side pin stands over the boss's rim
+    // 1 mm above it: a descent that sags a millimetre pushes the cover.
+    let mut wide = cell.clone();
+    if let pickcell::cell::config::Gripper::ParallelJaw {
+        open_width,
+        max_opening,
+        ..
+    } = &mut wide.config.tool.gripper
+    {
+        *open_width = Some(*max_opening);
+    }
+    let g = wide
+        .config
+        .object
+        .grasps
+        .iter()
+        .position(|g| g.name == "pin_left")
+        .unwrap();
+    let d = open_tool_clearance_beside(&wide, g);
+    assert!(d < 0.002, "fully open: {d} m");
+}

@@ -293,6 +293,7 @@ fn unknown_fields_and_bad_values_are_rejected() {
         ("name = \"x\"\n[robot\n".to_string(), "TOML parse error"),
         (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.05 }"), "tool.gripper.fingertip_z: must be finite and shorter than the finger length"),
         (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.007, force = -3.0 }"), "tool.gripper.force: must be positive"),
+        (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.007, open_width = 0.03 }"), "tool.gripper.open_width: must be in (0, max_opening = 0.022]"),
         (base.replace("lift_distance = 0.12\n", "lift_distance = 0.12\nlift = \"sideways\"\n"), "motion.lift:"),
     ];
     for (text, expected) in cases {

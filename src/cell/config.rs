@@ -48,6 +48,11 @@ pub enum Gripper {
         /// Squeeze force of each finger (N); 20 unless given.
         #[serde(default = "default_finger_force")]
         force: f64,
+        /// Distance between the pads the fingers open to before a grasp (m); `max_opening`
+        /// unless given. Narrower keeps the open fingers off features beside the grasp point
+        /// (as a commanded width on a real hand); planning and the sim both use it.
+        #[serde(default)]
+        open_width: Option<f64>,
     },
     /// A suction cup of this diameter (m).
     Suction { diameter: f64 },
@@ -619,7 +624,16 @@ impl CellConfig {
                 finger_size,
                 fingertip_z,
                 force,
+                open_width,
             } => {
+                if let Some(w) = open_width {
+                    if !(w.is_finite() && *w > 0.0 && *w <= *max_opening) {
+                        p.push(format!(
+                            "tool.gripper.open_width: must be in (0, max_opening = \
+                             {max_opening}], got {w}"
+                        ));
+                    }
+                }
                 if !(force.is_finite() && *force > 0.0) {
                     p.push(format!(
                         "tool.gripper.force: must be positive (N), got {force}"

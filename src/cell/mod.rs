@@ -21,7 +21,7 @@ pub use pick::{
     PickPlan, RejectedCandidate,
 };
 pub use scene::{
-    check_grasp_motion, check_motion, collision_scene, neighbour_shapes, CellScene,
+    check_grasp_motion, check_motion, collision_scene, neighbour_shapes, tool_geometry, CellScene,
     MotionCollision, PhaseRunCheck, SegmentSweep,
 };
 

@@ -49,13 +49,15 @@ pub fn tool_geometry(tool: &crate::cell::config::ToolConfig) -> ToolGeometry {
             max_opening,
             finger_size,
             fingertip_z,
+            open_width,
             ..
         } => {
             // Config: [across the closing direction, thickness along it, length]; collision:
             // [thickness along x, width along y, length along z].
             let [across, thickness, length] = finger_size;
             ToolGeometry::ParallelGripper(ParallelGripper {
-                max_opening,
+                // The fingers never open wider than the width the cell commands.
+                max_opening: open_width.unwrap_or(max_opening),
                 finger_size: [thickness, across, length],
                 // A palm as wide as the open fingers and 30 mm deep.
                 palm_size: [max_opening + 2.0 * thickness, across, 0.030],

@@ -181,9 +181,11 @@ pub fn check(a: &CheckArgs) -> Result<Outcome, CliError> {
             finger_size,
             fingertip_z,
             force,
+            open_width,
         } => {
             json!({"type": "parallel_jaw", "max_opening": max_opening,
-                   "finger_size": finger_size, "fingertip_z": fingertip_z, "force": force})
+                   "finger_size": finger_size, "fingertip_z": fingertip_z, "force": force,
+                   "open_width": open_width})
         }
         Gripper::Suction { diameter } => json!({"type": "suction", "diameter": diameter}),
     };

@@ -101,8 +101,13 @@ pub struct AttemptTruth {
     pub tcp_T_object_mm: Option<[f64; 3]>,
     /// World position of the held object right after closing (m).
     pub object_at_grip: Option<[f64; 3]>,
+    /// World position of the held object at the last perception before the grip (m).
+    pub object_at_perception: Option<[f64; 3]>,
+    /// How far the held object moved between that perception and the end of closing (mm): the
+    /// approach or the closing fingers pushed it.
+    pub moved_before_grip_mm: Option<f64>,
     /// Distance between the controller's estimate of the object position and the held object
-    /// (mm): perception plus hand-eye error, as the grip found it.
+    /// where it lay when perceived (mm): perception plus hand-eye error.
     pub estimate_error_mm: Option<f64>,
     /// The controller's view of the same attempt.
     pub controller_outcome: String,
@@ -184,6 +189,10 @@ pub struct SimCell<'a> {
     restore_force: Option<f64>,
     /// At the last grip: the held object in the TCP frame (mm) and in the world (m).
     grip_offset: Option<([f64; 3], [f64; 3])>,
+    /// World positions of the objects at the last perception (by object index).
+    objects_at_perception: Vec<Option<[f64; 3]>>,
+    /// At the last grip: the held object's position at the last perception.
+    held_at_perception: Option<[f64; 3]>,
     /// Why the last grip took nothing (the seal test's reason, or the fingers' state).
     miss_reason: Option<String>,
     perception_calls: u32,
@@ -307,6 +316,12 @@ impl CellIo for SimCell<'_> {
     }
 
     fn perceive(&mut self, review_attempt: u32) -> Result<Perception, IoError> {
+        self.objects_at_perception = (0..self.world.object_count())
+            .map(|i| {
+                let p = self.world.object_pose(i).ok()?.translation.vector;
+                Some([p.x, p.y, p.z])
+            })
+            .collect();
         let cap = self
             .camera
             .capture(&self.world, Some(&self.arm), &mut self.rng)
@@ -380,6 +395,7 @@ impl CellIo for SimCell<'_> {
                 let rel = self.arm.tcp_pose(&self.world).inverse() * obj;
                 let (o, w) = (rel.translation.vector * 1e3, obj.translation.vector);
                 self.grip_offset = Some(([o.x, o.y, o.z], [w.x, w.y, w.z]));
+                self.held_at_perception = self.objects_at_perception.get(i).copied().flatten();
                 // A slip, when injected, happens somewhere in the lift and transfer.
                 self.pending_slip = self
                     .faults
@@ -434,6 +450,8 @@ impl CellIo for SimCell<'_> {
             held_for,
             tcp_T_object_mm: self.grip_offset.map(|(o, _)| o),
             object_at_grip: self.grip_offset.map(|(_, p)| p),
+            object_at_perception: self.held_at_perception.take(),
+            moved_before_grip_mm: None,
             estimate_error_mm: None,
             controller_outcome: String::new(),
             grasp: String::new(),
@@ -558,6 +576,8 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
         pending_slip: None,
         restore_force: None,
         grip_offset: None,
+        objects_at_perception: Vec::new(),
+        held_at_perception: None,
         miss_reason: None,
         perception_calls: 0,
         attempt: 0,
@@ -601,10 +621,12 @@ fn report(
         t.variant = a.variant.into();
         t.cycle_time = a.end_time - a.start_time;
         t.compute_time = a.compute_time;
-        if let Some(p) = t.object_at_grip {
+        if let (Some(g), Some(p)) = (t.object_at_grip, t.object_at_perception) {
+            let (g, p) = (nalgebra::Vector3::from(g), nalgebra::Vector3::from(p));
             let est = cell.world_T_base
                 * nalgebra::Point3::from(nalgebra::Vector3::from(a.object_position));
-            t.estimate_error_mm = Some((est.coords - nalgebra::Vector3::from(p)).norm() * 1e3);
+            t.estimate_error_mm = Some((est.coords - p).norm() * 1e3);
+            t.moved_before_grip_mm = Some((g - p).norm() * 1e3);
         }
     }
     // Attempts the controller made but the cell never released (a fault mid-pick).
@@ -625,6 +647,8 @@ fn report(
             held_for: 0.0,
             tcp_T_object_mm: None,
             object_at_grip: None,
+            object_at_perception: None,
+            moved_before_grip_mm: None,
             estimate_error_mm: None,
             controller_outcome: a.outcome.cause().into(),
             grasp: a.grasp.clone(),

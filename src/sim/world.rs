@@ -1271,6 +1271,11 @@ impl SimWorld {
         Ok(self.physics.bodies[o.body].is_sleeping())
     }
 
+    /// Objects ever added (removed ones keep their index).
+    pub fn object_count(&self) -> usize {
+        self.objects.len()
+    }
+
     /// Indices of the objects still in the world.
     pub fn active_objects(&self) -> Vec<usize> {
         (0..self.objects.len())
