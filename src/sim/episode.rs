@@ -101,14 +101,21 @@ pub struct AttemptTruth {
     pub tcp_T_object_mm: Option<[f64; 3]>,
     /// World position of the held object right after closing (m).
     pub object_at_grip: Option<[f64; 3]>,
-    /// World position of the held object at the last perception before the grip (m).
-    pub object_at_perception: Option<[f64; 3]>,
+    /// The simulated object behind the detection the controller picked (None when its id was
+    /// not one the capture made, e.g. injected garbage).
+    pub target: Option<usize>,
+    /// World position of the target at the last perception before the grip (m).
+    pub target_at_perception: Option<[f64; 3]>,
+    /// Distance between the controller's estimate of the object position and the target where
+    /// it lay when perceived (mm): perception plus hand-eye error.
+    pub estimate_error_mm: Option<f64>,
     /// How far the held object moved between that perception and the end of closing (mm): the
     /// approach or the closing fingers pushed it.
     pub moved_before_grip_mm: Option<f64>,
-    /// Distance between the controller's estimate of the object position and the held object
-    /// where it lay when perceived (mm): perception plus hand-eye error.
-    pub estimate_error_mm: Option<f64>,
+    /// Detection id → simulated object, and object positions, at the last perception before
+    /// the grip.
+    #[serde(skip)]
+    perceived: Perceived,
     /// The controller's view of the same attempt.
     pub controller_outcome: String,
     /// The grasp the controller used and which alternative of it (`as_detected`, `tilted`, ...).
@@ -116,6 +123,12 @@ pub struct AttemptTruth {
     pub variant: String,
     pub cycle_time: f64,
     pub compute_time: f64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Perceived {
+    detections: Vec<usize>,
+    positions: Vec<Option<[f64; 3]>>,
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -189,10 +202,10 @@ pub struct SimCell<'a> {
     restore_force: Option<f64>,
     /// At the last grip: the held object in the TCP frame (mm) and in the world (m).
     grip_offset: Option<([f64; 3], [f64; 3])>,
-    /// World positions of the objects at the last perception (by object index).
-    objects_at_perception: Vec<Option<[f64; 3]>>,
-    /// At the last grip: the held object's position at the last perception.
-    held_at_perception: Option<[f64; 3]>,
+    /// The last perception's detections and object positions.
+    perceived: Perceived,
+    /// Those of the last grip.
+    perceived_at_grip: Perceived,
     /// Why the last grip took nothing (the seal test's reason, or the fingers' state).
     miss_reason: Option<String>,
     perception_calls: u32,
@@ -316,7 +329,7 @@ impl CellIo for SimCell<'_> {
     }
 
     fn perceive(&mut self, review_attempt: u32) -> Result<Perception, IoError> {
-        self.objects_at_perception = (0..self.world.object_count())
+        let positions = (0..self.world.object_count())
             .map(|i| {
                 let p = self.world.object_pose(i).ok()?.translation.vector;
                 Some([p.x, p.y, p.z])
@@ -328,6 +341,10 @@ impl CellIo for SimCell<'_> {
             .map_err(io)?;
         let q_reading = self.read_joints()?;
         let mut p = to_perception(self.cell, &cap, Some(&q_reading), review_attempt).map_err(io)?;
+        self.perceived = Perceived {
+            detections: p.truth.iter().map(|t| t.object).collect(),
+            positions,
+        };
         self.faults
             .corrupt_perception(&mut p.input, Some(&mut p.depth));
         if let Some(dir) = &self.settings.dump_perception {
@@ -389,13 +406,13 @@ impl CellIo for SimCell<'_> {
             .as_ref()
             .and_then(|t| t.held_object(&self.world));
         self.grip_time = Some(self.world.time());
+        self.perceived_at_grip = self.perceived.clone();
         self.monitor = match held {
             Some(i) => {
                 let obj = self.world.object_pose(i).map_err(io)?;
                 let rel = self.arm.tcp_pose(&self.world).inverse() * obj;
                 let (o, w) = (rel.translation.vector * 1e3, obj.translation.vector);
                 self.grip_offset = Some(([o.x, o.y, o.z], [w.x, w.y, w.z]));
-                self.held_at_perception = self.objects_at_perception.get(i).copied().flatten();
                 // A slip, when injected, happens somewhere in the lift and transfer.
                 self.pending_slip = self
                     .faults
@@ -450,9 +467,11 @@ impl CellIo for SimCell<'_> {
             held_for,
             tcp_T_object_mm: self.grip_offset.map(|(o, _)| o),
             object_at_grip: self.grip_offset.map(|(_, p)| p),
-            object_at_perception: self.held_at_perception.take(),
-            moved_before_grip_mm: None,
+            target: None,
+            target_at_perception: None,
             estimate_error_mm: None,
+            moved_before_grip_mm: None,
+            perceived: std::mem::take(&mut self.perceived_at_grip),
             controller_outcome: String::new(),
             grasp: String::new(),
             variant: String::new(),
@@ -576,8 +595,8 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
         pending_slip: None,
         restore_force: None,
         grip_offset: None,
-        objects_at_perception: Vec::new(),
-        held_at_perception: None,
+        perceived: Perceived::default(),
+        perceived_at_grip: Perceived::default(),
         miss_reason: None,
         perception_calls: 0,
         attempt: 0,
@@ -621,12 +640,19 @@ fn report(
         t.variant = a.variant.into();
         t.cycle_time = a.end_time - a.start_time;
         t.compute_time = a.compute_time;
-        if let (Some(g), Some(p)) = (t.object_at_grip, t.object_at_perception) {
-            let (g, p) = (nalgebra::Vector3::from(g), nalgebra::Vector3::from(p));
+        let at_perception = |o: usize| t.perceived.positions.get(o).copied().flatten();
+        t.target = usize::try_from(a.object_id)
+            .ok()
+            .and_then(|id| t.perceived.detections.get(id).copied());
+        t.target_at_perception = t.target.and_then(at_perception);
+        if let Some(p) = t.target_at_perception {
             let est = cell.world_T_base
                 * nalgebra::Point3::from(nalgebra::Vector3::from(a.object_position));
-            t.estimate_error_mm = Some((est.coords - p).norm() * 1e3);
-            t.moved_before_grip_mm = Some((g - p).norm() * 1e3);
+            t.estimate_error_mm = Some((est.coords - nalgebra::Vector3::from(p)).norm() * 1e3);
+        }
+        if let (Some(g), Some(p)) = (t.object_at_grip, t.object.and_then(at_perception)) {
+            t.moved_before_grip_mm =
+                Some((nalgebra::Vector3::from(g) - nalgebra::Vector3::from(p)).norm() * 1e3);
         }
     }
     // Attempts the controller made but the cell never released (a fault mid-pick).
@@ -647,9 +673,11 @@ fn report(
             held_for: 0.0,
             tcp_T_object_mm: None,
             object_at_grip: None,
-            object_at_perception: None,
-            moved_before_grip_mm: None,
+            target: None,
+            target_at_perception: None,
             estimate_error_mm: None,
+            moved_before_grip_mm: None,
+            perceived: Perceived::default(),
             controller_outcome: a.outcome.cause().into(),
             grasp: a.grasp.clone(),
             variant: a.variant.into(),
