@@ -294,6 +294,8 @@ fn unknown_fields_and_bad_values_are_rejected() {
         (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.05 }"), "tool.gripper.fingertip_z: must be finite and shorter than the finger length"),
         (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.007, force = -3.0 }"), "tool.gripper.force: must be positive"),
         (base.replace("fingertip_z = 0.007 }", "fingertip_z = 0.007, open_width = 0.03 }"), "tool.gripper.open_width: must be in (0, max_opening = 0.022]"),
+        (base.replace("max_motion_plans = 6\n", "max_motion_plans = 6\ndepth_point_tolerance = -0.001\n"), "collision.depth_point_tolerance: must be positive"),
+        (base.replace("max_motion_plans = 6\n", "max_motion_plans = 6\nmin_depth_points = -1\n"), "collision.min_depth_points:"),
         (base.replace("lift_distance = 0.12\n", "lift_distance = 0.12\nlift = \"sideways\"\n"), "motion.lift:"),
     ];
     for (text, expected) in cases {

@@ -5,7 +5,7 @@
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use pickcell::collision::{
-    check_configuration, check_grasp_pose, check_tool_pose, check_trajectory,
+    check_configuration, check_grasp_pose, check_tool_pose, check_trajectory, points_in_swept_tool,
     rank_grasp_alternatives, sweep_tool, AlternativeKind, AlternativeSettings, Bin, CameraBody,
     CollisionData, CollisionError, ExclusionReason, GraspSymmetry, NamedPrimitive, ObstacleSet,
     PairKind, ParallelGripper, PoseCheckSettings, Primitive, RobotGeometry, SelfCollisionSettings,
@@ -831,4 +831,50 @@ fn allowed_contacts_skip_the_mounting_surface() {
     )
     .unwrap();
     assert!(!r.collides, "{r:?}");
+}
+
+/// The slim gripper pointing down with its TCP at (0, 0, 0.02): the fingers stand at
+/// x ∈ ±[0.02, 0.03], |y| ≤ 0.008, z ∈ [0.02, 0.08]; the palm above them.
+fn points_case(points: &[Vector3<f64>], sweep: f64, modelled: &[&ObstacleSet]) -> (usize, usize) {
+    let tool = ToolShapes::new(&gripper(0.02), None).unwrap();
+    let tcp = pose(0.0, 0.0, 0.02, down());
+    let h = points_in_swept_tool(&tool, &tcp, points, sweep, 0.002, modelled, 0.003).unwrap();
+    (h.count, h.explained)
+}
+
+#[test]
+fn depth_points_count_inside_the_swept_open_fingers_only() {
+    let p = |x: f64, y: f64, z: f64| Vector3::new(x, y, z);
+    // Between the pads (where the grasped object is), and beside the fingers: not counted.
+    assert_eq!(
+        points_case(&[p(0.0, 0.0, 0.02), p(0.0, 0.015, 0.02)], 0.1, &[]).0,
+        0
+    );
+    // Under a fingertip within the margin, in the finger, above it on the approach.
+    assert_eq!(points_case(&[p(0.025, 0.0, 0.0185)], 0.0, &[]).0, 1);
+    assert_eq!(points_case(&[p(-0.025, 0.0, 0.05)], 0.0, &[]).0, 1);
+    assert_eq!(points_case(&[p(0.025, 0.0, 0.15)], 0.0, &[]).0, 0);
+    assert_eq!(points_case(&[p(0.025, 0.0, 0.15)], 0.1, &[]).0, 1);
+    // Further under the tip than the margin: the fingers never get there.
+    assert_eq!(points_case(&[p(0.025, 0.0, 0.015)], 0.1, &[]).0, 0);
+    // A point a model explains is skipped, and reported as explained.
+    let model = ObstacleSet::from_primitives(&[NamedPrimitive::new(
+        "target",
+        pose(0.025, 0.0, 0.01, UnitQuaternion::identity()),
+        Primitive::Box {
+            size: [0.02, 0.02, 0.02],
+        },
+    )])
+    .unwrap();
+    assert_eq!(
+        points_case(&[p(0.025, 0.0, 0.0215)], 0.0, &[&model]),
+        (0, 1)
+    );
+    // Bad input is an error, not a silent zero.
+    let tool = ToolShapes::new(&gripper(0.02), None).unwrap();
+    let tcp = pose(0.0, 0.0, 0.02, down());
+    assert!(points_in_swept_tool(&tool, &tcp, &[], -0.1, 0.002, &[], 0.003).is_err());
+    assert!(points_in_swept_tool(&tool, &tcp, &[], 0.1, f64::NAN, &[], 0.003).is_err());
+    let nan = pose(f64::NAN, 0.0, 0.0, down());
+    assert!(points_in_swept_tool(&tool, &nan, &[], 0.1, 0.002, &[], 0.003).is_err());
 }

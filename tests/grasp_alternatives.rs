@@ -6,7 +6,7 @@
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use pickcell::cell::{
-    collision_scene, plan_pick, plan_settings, Cell, CellConfig, PickMotion, PickPlan,
+    collision_scene, plan_pick, plan_settings, Cell, CellConfig, Gripper, PickMotion, PickPlan,
 };
 use pickcell::collision::AlternativeKind;
 use pickcell::perception::synthetic::SyntheticSettings;
@@ -220,11 +220,27 @@ fn larger_margins_are_respected_by_the_alternatives() {
     assert!(previous > rejected(&p5), "{previous} vs {}", rejected(&p5));
 }
 
+/// The Panda cell with the hand opened to its full 80 mm before a grasp (the seed config opens
+/// it to 50 mm, which keeps the fingers off neighbouring pins in these scenes).
+fn panda_fully_open() -> Cell {
+    let mut cell = Cell::resolve("panda_auto_parts").unwrap();
+    if let Gripper::ParallelJaw {
+        open_width,
+        max_opening,
+        ..
+    } = &mut cell.config.tool.gripper
+    {
+        *open_width = Some(*max_opening);
+    }
+    cell
+}
+
 #[test]
 fn a_neighbour_under_a_finger_forces_another_grasp() {
-    // Panda cell: cover 0 with its left pin under the camera (so pin_left is its grasp); cover 1
-    // beside it, turned 90°, its front pin standing where cover 0's left finger would go.
-    let cell = Cell::resolve("panda_auto_parts").unwrap();
+    // Panda cell, hand fully open: cover 0 with its left pin under the camera (so pin_left is
+    // its grasp); cover 1 beside it, turned 90°, its front pin where cover 0's left finger would
+    // go.
+    let cell = panda_fully_open();
     let alone = in_bin(&cell, &[(0.055, -0.025, 0.006, 0.0)]);
     let both = in_bin(
         &cell,
@@ -486,5 +502,70 @@ fn a_bobbin_no_grasp_reaches_is_nudged_away_from_its_wall() {
     assert!(
         reasons.iter().any(|r| r.contains("from the nearest wall")),
         "{reasons:?}"
+    );
+}
+
+#[test]
+fn a_neighbour_the_detector_missed_is_seen_in_the_depth_and_avoided() {
+    // The scene of `a_neighbour_under_a_finger_forces_another_grasp`, but the detector reports
+    // only cover 0: cover 1's front pin, where cover 0's left finger would go, is in the depth
+    // image only.
+    let cell = panda_fully_open();
+    let both = in_bin(
+        &cell,
+        &[(0.055, -0.025, 0.006, 0.0), (-0.076, 0.0, 0.006, FRAC_PI_2)],
+    );
+    let plan_with = |cell: &Cell| {
+        let scene = collision_scene(cell).unwrap();
+        let q0 = cell.view_configurations[0].clone();
+        let s = SyntheticSettings {
+            seed: 1,
+            ..SyntheticSettings::default()
+        };
+        let mut cap = cell.synthetic_capture(&q0, &both, &s).unwrap();
+        cap.input.objects.retain(|d| d.id == Some(0));
+        let settings = plan_settings(cell).unwrap();
+        let depth = cap.depth.as_ref().map(|d| (d, cap.depth_camera));
+        plan_pick(cell, &scene, &cap.input, depth, &q0, &settings).unwrap()
+    };
+    let p = plan_with(&cell);
+    assert_eq!(p.grasps.candidates.len(), 1);
+    assert_eq!(p.grasps.candidates[0].grasp_name, "pin_left");
+    assert!(p.alternatives[0].neighbours.is_empty());
+    let deferred: Vec<_> = p
+        .tried
+        .iter()
+        .filter(|t| t.stage == "depth_points")
+        .collect();
+    assert!(
+        deferred
+            .iter()
+            .any(|t| t.variant == "as_detected" && t.reason.contains("gripper.finger")),
+        "{:#?}",
+        p.tried
+    );
+    let PickMotion::Grasp { alternative, .. } = &p.motion else {
+        panic!("nothing planned: {:#?}", p.tried);
+    };
+    assert!(
+        !matches!(alternative, AlternativeKind::Base | AlternativeKind::Flip),
+        "{alternative:?}"
+    );
+
+    // Without the depth check the detected grasp plans, its finger into the unseen pin.
+    let mut blind = cell.clone();
+    blind.config.collision.min_depth_points = 0;
+    let p = plan_with(&blind);
+    assert!(p.tried.iter().all(|t| t.stage != "depth_points"));
+    assert!(
+        matches!(
+            &p.motion,
+            PickMotion::Grasp {
+                alternative: AlternativeKind::Base,
+                ..
+            }
+        ),
+        "{:#?}",
+        p.tried
     );
 }

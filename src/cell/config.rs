@@ -127,6 +127,14 @@ pub struct CollisionConfig {
     pub axial_step: f64,
     /// Motions planned per object, over the alternatives whose grasp pose is clear.
     pub max_motion_plans: u32,
+    /// A grasp is refused when this many depth points lie inside the open tool (grown by
+    /// `neighbour_margin`) along its final approach, other than points the target's estimated
+    /// shape or the bin explain: something no model covers is in the way (a neighbour the
+    /// detector missed, or found without a pose). 0 turns the check off.
+    pub min_depth_points: u32,
+    /// Points within this distance of the target's estimated shape or of the bin are explained
+    /// by them (m): the estimate's error plus the depth noise.
+    pub depth_point_tolerance: f64,
 }
 
 impl Default for CollisionConfig {
@@ -140,6 +148,8 @@ impl Default for CollisionConfig {
             tilt_step: 5f64.to_radians(),
             axial_step: 15f64.to_radians(),
             max_motion_plans: 6,
+            min_depth_points: 5,
+            depth_point_tolerance: 0.004,
         }
     }
 }
@@ -153,6 +163,7 @@ impl CollisionConfig {
             ("floor_contact_margin", self.floor_contact_margin),
             ("neighbour_margin", self.neighbour_margin),
             ("tilt_step", self.tilt_step),
+            ("depth_point_tolerance", self.depth_point_tolerance),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 p.push(format!("{what}.{n}: must be positive, got {v}"));

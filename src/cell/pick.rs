@@ -11,8 +11,8 @@ use super::scene::{
 };
 use super::{Cell, CellError};
 use crate::collision::{
-    rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings, AlternativesReport,
-    ApproachLimit, GraspOption, GraspSymmetry,
+    points_in_swept_tool, rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings,
+    AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, NamedPrimitive, ObstacleSet,
 };
 use crate::perception::CameraMount;
 use crate::perception::{
@@ -285,8 +285,52 @@ pub fn plan_pick(
     let mut tried = Vec::new();
     let mut alternatives = Vec::new();
     let mut last_failure = None;
+    let sweep = cell.config.motion.approach_distance;
+    // Alternatives whose final approach meets depth points no model explains: tried only when
+    // no other alternative of any candidate plans (a finger may well push a neighbour aside,
+    // but a clear approach is better). (candidate, alternative, what the points were.)
+    let mut deferred: Vec<(usize, usize, String)> = Vec::new();
+    // Plans one alternative's motion and checks it: the plan and its check, or why not.
+    let try_motion = |world_T_grasp: &Pose,
+                      neighbours: &ObstacleSet|
+     -> Result<
+        (
+            Pose,
+            GraspPlan,
+            Result<MotionCollision, (&'static str, String)>,
+        ),
+        CellError,
+    > {
+        let base_T_grasp = base_T_world * world_T_grasp;
+        let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
+            .map_err(|e| build(vec![e.to_string()]))?;
+        let verdict = if plan.is_ok() {
+            let check = check_grasp_motion(cell, scene, &plan, neighbours)?;
+            if check.clear {
+                Ok(check)
+            } else {
+                Err(("collision", format!("collision: {}", check.describe())))
+            }
+        } else {
+            Err(("motion", plan.result.status.describe()))
+        };
+        Ok((base_T_grasp, plan, verdict))
+    };
+    let frame_of = |c: &GraspCandidate, kind: &AlternativeKind| -> String {
+        match kind {
+            AlternativeKind::OtherGrasp { name, .. } => name.clone(),
+            _ => c.grasp_name.clone(),
+        }
+    };
     for (i, c) in grasps.candidates.iter().enumerate() {
         let neighbours = neighbour_shapes(cell, &grasps, c.object_id)?;
+        let unmodelled = if cfg.min_depth_points > 0 {
+            depth_points_near(cell, scene, &grasps, depth, c, sweep)
+                .map(|points| Ok::<_, CellError>((points, target_shape(cell, c)?)))
+                .transpose()?
+        } else {
+            None
+        };
         let sets = GroupSets::new(scene, &neighbours);
         let groups = clearance_groups(scene, &neighbours, &sets);
         let (others, notes) = other_grasps(cell, &grasps, c);
@@ -318,10 +362,7 @@ pub fn plan_pick(
         };
         let mut not_planned = 0;
         for (k, t) in entry.report.tried.iter().enumerate() {
-            let frame = match &t.kind {
-                AlternativeKind::OtherGrasp { name, .. } => name.as_str(),
-                _ => c.grasp_name.as_str(),
-            };
+            let frame = frame_of(c, &t.kind);
             let reject = |stage: &'static str, reason: String| RejectedCandidate {
                 object_id: c.object_id,
                 grasp: format!("{frame} ({})", t.kind.describe()),
@@ -334,17 +375,39 @@ pub fn plan_pick(
                 tried.push(reject("grasp_pose", format!("grasp pose: {why}")));
                 continue;
             }
+            if let Some((points, target)) = &unmodelled {
+                let hits = points_in_swept_tool(
+                    &scene.tool,
+                    &t.world_T_grasp,
+                    points,
+                    sweep,
+                    cfg.neighbour_margin,
+                    &[target, &scene.obstacles],
+                    cfg.depth_point_tolerance,
+                )
+                .map_err(collision_err)?;
+                if hits.count >= cfg.min_depth_points as usize {
+                    let why = format!(
+                        "depth: {} points no model explains inside {} along the final approach \
+                         (within {} m; collision.min_depth_points = {})",
+                        hits.count,
+                        hits.part.as_deref().unwrap_or("the tool"),
+                        cfg.neighbour_margin,
+                        cfg.min_depth_points
+                    );
+                    tried.push(reject("depth_points", format!("{why}; deferred")));
+                    deferred.push((i, k, why));
+                    continue;
+                }
+            }
             if entry.motion_plans >= cfg.max_motion_plans as usize {
                 not_planned += 1;
                 continue;
             }
             entry.motion_plans += 1;
-            let base_T_grasp = base_T_world * t.world_T_grasp;
-            let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
-                .map_err(|e| build(vec![e.to_string()]))?;
-            let (stage, reason) = if plan.is_ok() {
-                let check = check_grasp_motion(cell, scene, &plan, &neighbours)?;
-                if check.clear {
+            let (base_T_grasp, plan, verdict) = try_motion(&t.world_T_grasp, &neighbours)?;
+            match verdict {
+                Ok(check) => {
                     let kind = t.kind.clone();
                     entry.used = Some(k);
                     alternatives.push(entry);
@@ -363,12 +426,11 @@ pub fn plan_pick(
                         collision: Some(check),
                     });
                 }
-                ("collision", format!("collision: {}", check.describe()))
-            } else {
-                ("motion", plan.result.status.describe())
-            };
-            tried.push(reject(stage, reason));
-            last_failure = Some(Box::new(plan));
+                Err((stage, reason)) => {
+                    tried.push(reject(stage, reason));
+                    last_failure = Some(Box::new(plan));
+                }
+            }
         }
         if not_planned > 0 {
             tried.push(RejectedCandidate {
@@ -384,6 +446,54 @@ pub fn plan_pick(
         }
         alternatives.push(entry);
     }
+    // Second pass: the deferred alternatives, in the same order.
+    for (i, k, points) in deferred {
+        let c = &grasps.candidates[i];
+        let entry = &alternatives[i];
+        let t = &entry.report.tried[k];
+        let (kind, world_T_grasp) = (t.kind.clone(), t.world_T_grasp);
+        let reject = |stage: &'static str, reason: String| RejectedCandidate {
+            object_id: c.object_id,
+            grasp: format!("{} ({})", frame_of(c, &kind), kind.describe()),
+            variant: kind.variant(),
+            stage,
+            reason,
+        };
+        if entry.motion_plans >= cfg.max_motion_plans as usize {
+            continue;
+        }
+        let neighbours = neighbour_shapes(cell, &grasps, c.object_id)?;
+        alternatives[i].motion_plans += 1;
+        let (base_T_grasp, plan, verdict) = try_motion(&world_T_grasp, &neighbours)?;
+        match verdict {
+            Ok(check) => {
+                // Planned despite the points: say so.
+                tried.push(reject(
+                    "depth_points",
+                    format!("{points}; used: nothing else plans"),
+                ));
+                alternatives[i].used = Some(k);
+                return Ok(PickPlan {
+                    motion: PickMotion::Grasp {
+                        candidate: i,
+                        variant: kind.variant(),
+                        alternative: kind,
+                        base_T_grasp,
+                        plan: Box::new(plan),
+                    },
+                    grasps,
+                    tried,
+                    alternatives,
+                    last_failure,
+                    collision: Some(check),
+                });
+            }
+            Err((stage, reason)) => {
+                tried.push(reject(stage, format!("{reason} (and {points})")));
+                last_failure = Some(Box::new(plan));
+            }
+        }
+    }
     Ok(PickPlan {
         grasps,
         motion: PickMotion::None,
@@ -392,6 +502,71 @@ pub fn plan_pick(
         last_failure,
         collision: None,
     })
+}
+
+/// The depth points (world frame) within reach of the tool anywhere along a candidate's final
+/// approach: a ball about the grasp point of the tool's reach plus the approach length. None
+/// without a depth image.
+fn depth_points_near(
+    cell: &Cell,
+    scene: &CellScene,
+    grasps: &GraspReport,
+    depth: Option<(&DepthImage, PinholeCamera)>,
+    c: &GraspCandidate,
+    sweep: f64,
+) -> Option<Vec<Vector3<f64>>> {
+    let (img, cam) = depth?;
+    // The depth camera shares the colour camera's optical centre and axes.
+    let p = c.cam_T_grasp.translation.vector;
+    let radius = scene.tool.reach() + sweep + cell.config.collision.neighbour_margin;
+    if !(p.z.is_finite() && p.z > 1e-3) {
+        return Some(Vec::new());
+    }
+    // Pixels of the ball: its centre's projection ± the radius seen at the ball's near side.
+    let z_near = (p.z - radius).max(0.05);
+    let r_px = (cam.fx.max(cam.fy) * radius / z_near).ceil();
+    let (u, v) = (cam.fx * p.x / p.z + cam.cx, cam.fy * p.y / p.z + cam.cy);
+    let clamp = |x: f64, n: usize| x.clamp(0.0, n as f64 - 1.0) as usize;
+    let (c0, c1) = (clamp(u - r_px, img.width), clamp(u + r_px, img.width));
+    let (r0, r1) = (clamp(v - r_px, img.height), clamp(v + r_px, img.height));
+    // At most ~40 000 pixels visited: a coarser stride on a large window.
+    let area = ((c1 + 1 - c0) * (r1 + 1 - r0)) as f64;
+    let stride = (area / 40_000.0).sqrt().ceil().max(1.0) as usize;
+    let world_T_cam = cell.world_T_base * grasps.base_T_cam;
+    let mut out = Vec::new();
+    for row in (r0..=r1).step_by(stride) {
+        for col in (c0..=c1).step_by(stride) {
+            let Some(z) = img.get(col, row) else {
+                continue;
+            };
+            let q = cam.back_project(col as f64, row as f64, z);
+            if (q - p).norm() <= radius {
+                out.push((world_T_cam * nalgebra::Point3::from(q)).coords);
+            }
+        }
+    }
+    Some(out)
+}
+
+/// The object model's primitives at a candidate's estimated pose (world frame).
+fn target_shape(cell: &Cell, c: &GraspCandidate) -> Result<ObstacleSet, CellError> {
+    let build = |e: crate::collision::CollisionError| CellError::Build {
+        cell: cell.config.name.clone(),
+        problems: vec![format!("target shape: {e}")],
+    };
+    let world_T_object = cell.world_T_base * c.base_T_object;
+    let mut items = Vec::new();
+    for (k, s) in cell.config.object.shape.iter().enumerate() {
+        let name = format!("object_{}.shape{k}", c.object_id);
+        let prim =
+            crate::collision::Primitive::from_link_geometry(&name, &s.geometry).map_err(build)?;
+        items.push(NamedPrimitive::new(
+            name,
+            world_T_object * s.object_T_shape,
+            prim,
+        ));
+    }
+    ObstacleSet::from_primitives(&items).map_err(build)
 }
 
 /// A planned nudge: the tool pressed lightly on top of an object that no grasp reaches (a

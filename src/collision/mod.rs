@@ -28,6 +28,7 @@
 
 pub mod alternatives;
 mod narrow;
+pub mod points;
 pub mod pose_check;
 pub mod robot;
 pub mod scene;
@@ -39,6 +40,7 @@ pub use alternatives::{
     rank_grasp_alternatives, rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings,
     AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, TriedAlternative,
 };
+pub use points::{points_in_swept_tool, PointHits};
 pub use pose_check::{
     check_grasp_pose, check_tool_pose, check_tool_pose_grouped, ClearanceGroup, PoseCheckSettings,
 };

@@ -378,6 +378,14 @@ impl ToolShapes {
         self.parallel_gripper
     }
 
+    /// Radius of a sphere about the TCP that holds every part (m).
+    pub fn reach(&self) -> f64 {
+        self.parts
+            .iter()
+            .map(|p| p.center.norm() + p.radius)
+            .fold(0.0, f64::max)
+    }
+
     pub fn part_names(&self) -> Vec<&str> {
         self.parts.iter().map(|p| p.name.as_str()).collect()
     }

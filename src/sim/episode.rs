@@ -44,6 +44,9 @@ pub struct EpisodeSettings {
     /// A parallel jaw whose pads stay further apart than this after closing holds something
     /// (the finger-travel sensor; m).
     pub min_grip_opening: f64,
+    /// ... unless they closed by less than this from the open width (m): a jaw stalled where it
+    /// started has its fingertips on something, not an object between its pads.
+    pub min_grip_travel: f64,
     /// Robot–bin contacts deeper than this count as collisions (m).
     pub collision_depth: f64,
     /// Controller budget.
@@ -73,6 +76,7 @@ impl EpisodeSettings {
             grasp: GraspSettings::default(),
             grip_time: 0.4,
             min_grip_opening: 0.002,
+            min_grip_travel: 0.0005,
             collision_depth: 0.0005,
             max_attempts: 0,
             max_time: 0.0,
@@ -305,7 +309,9 @@ impl SimCell<'_> {
     fn sensor(&self) -> GripSensor {
         let holding = match &self.arm.tool {
             Some(SimTool::ParallelJaw(g)) => {
-                g.opening(&self.world) > self.settings.min_grip_opening
+                let opening = g.opening(&self.world);
+                opening > self.settings.min_grip_opening
+                    && opening < g.spec.max_opening - self.settings.min_grip_travel
             }
             Some(SimTool::Suction(s)) => s.held_object().is_some(),
             None => false,
@@ -758,6 +764,7 @@ pub fn check_episode_settings(cell: &Cell, settings: &EpisodeSettings) -> Result
     for (n, v) in [
         ("grip_time", settings.grip_time),
         ("min_grip_opening", settings.min_grip_opening),
+        ("min_grip_travel", settings.min_grip_travel),
         ("collision_depth", settings.collision_depth),
         ("grasp.hold_time", settings.grasp.hold_time),
     ] {

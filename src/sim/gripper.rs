@@ -574,10 +574,17 @@ impl ParallelJaw {
         out
     }
 
-    /// The object touching both fingers, if any.
+    /// The object between the fingers: of those touching both, the one nearest the TCP. A
+    /// neighbour can touch both fingers too (under the fingertips, against a finger's back)
+    /// while the fingers close on the target.
     pub fn object_between_fingers(&self, world: &SimWorld) -> Option<usize> {
         let [l, r] = self.finger_contacts(world);
-        l.into_iter().find(|i| r.contains(i))
+        let tcp = self.world_T_tcp(world).translation.vector;
+        l.into_iter()
+            .filter(|i| r.contains(i))
+            .map(|i| (world.object_distance_to_point(i, &tcp), i))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, i)| i)
     }
 }
 

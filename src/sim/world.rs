@@ -1271,6 +1271,23 @@ impl SimWorld {
         Ok(self.physics.bodies[o.body].is_sleeping())
     }
 
+    /// Distance from a world point to an object's surface (m; 0 inside it), or infinity for an
+    /// object that is not in the world.
+    pub fn object_distance_to_point(&self, index: usize, p_world: &Vector3<f64>) -> f64 {
+        let Ok(o) = self.check_index(index) else {
+            return f64::INFINITY;
+        };
+        let p = super::vec_to_rapier(p_world);
+        o.colliders
+            .iter()
+            .filter_map(|h| self.physics.colliders.get(*h))
+            .map(|c| {
+                let pose = collider_pose(&self.physics.bodies, c);
+                f64::from(c.shape().distance_to_point(&pose, p, true))
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Objects ever added (removed ones keep their index).
     pub fn object_count(&self) -> usize {
         self.objects.len()
