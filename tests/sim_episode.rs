@@ -74,7 +74,12 @@ fn same_seed_same_report() {
     let s = short(7, 2);
     let strip = |r: EpisodeReport| {
         let mut v = serde_json::to_value(&r).expect("report serialises");
-        for key in ["wall_time", "real_time_factor", "compute_time_per_pick"] {
+        for key in [
+            "wall_time",
+            "setup_wall_time",
+            "real_time_factor",
+            "compute_time_per_pick",
+        ] {
             v.as_object_mut().map(|o| o.remove(key));
         }
         for a in v["attempts_detail"].as_array_mut().into_iter().flatten() {

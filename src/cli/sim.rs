@@ -96,6 +96,7 @@ pub fn total_json(reports: &[EpisodeReport], wall: f64) -> Value {
     let successes = sum(&|r| r.successes as f64);
     let sim_time = sum(&|r| r.sim_time);
     let episode_wall = sum(&|r| r.wall_time);
+    let setup_wall = sum(&|r| r.setup_wall_time);
     let compute = sum(&|r| r.compute_time_per_pick * r.attempts as f64);
     let mut causes: BTreeMap<String, usize> = BTreeMap::new();
     let mut stops: BTreeMap<String, usize> = BTreeMap::new();
@@ -130,6 +131,8 @@ pub fn total_json(reports: &[EpisodeReport], wall: f64) -> Value {
         // Per core: simulated seconds over the wall seconds of the episode that simulated them.
         "real_time_factor": if episode_wall > 0.0 { sim_time / episode_wall } else { 0.0 },
         "wall_time": wall,
+        // Building the worlds and settling the objects, outside the real-time factor.
+        "setup_wall_time": setup_wall,
         "stops": stops,
     })
 }

@@ -170,8 +170,12 @@ pub struct EpisodeReport {
     pub mean_cycle_time: f64,
     /// Wall seconds of perception and planning per attempt.
     pub compute_time_per_pick: f64,
+    /// Simulated and wall seconds of the closed-loop run (from the start-up hold to the stop).
     pub sim_time: f64,
     pub wall_time: f64,
+    /// Wall seconds before it: building the world, dropping and settling the objects (not in
+    /// `sim_time` nor in the real-time factor).
+    pub setup_wall_time: f64,
     pub real_time_factor: f64,
     pub max_joint_tracking_error: f64,
     pub stop: StopReason,
@@ -554,6 +558,8 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
     arm.attach_tool(&mut world, &tool_spec(cell))?;
     faults.apply_torque_saturation(&mut arm)?;
     let sim_t0 = world.time();
+    let setup_wall_time = wall.elapsed().as_secs_f64();
+    let wall = Instant::now();
     let objects_at_start = world.active_objects().len();
 
     let plan = plan_settings(&believed).map_err(|e| SimError::Invalid {
@@ -624,7 +630,7 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
         settings,
         objects_at_start,
         sim_t0,
-        wall,
+        (wall, setup_wall_time),
         run,
         io,
     ))
@@ -635,7 +641,7 @@ fn report(
     settings: &EpisodeSettings,
     objects: usize,
     sim_t0: f64,
-    wall: Instant,
+    (wall, setup_wall_time): (Instant, f64),
     run: RunReport,
     io: SimCell,
 ) -> EpisodeReport {
@@ -739,6 +745,7 @@ fn report(
         },
         sim_time,
         wall_time,
+        setup_wall_time,
         real_time_factor: if wall_time > 0.0 {
             sim_time / wall_time
         } else {
