@@ -326,7 +326,10 @@ fn parallel_gripper_closes_on_a_bobbin_and_lifts_it() {
         .unwrap()
         .with_tcp(&flange_T_tcp)
         .unwrap();
-    for (force, must_hold) in [(20.0, true), (0.05, false)] {
+    // Fingers in the arm's multibody (the default) and on impulse joints to its flange link.
+    for (force, must_hold, in_multibody) in
+        [(20.0, true, true), (0.05, false, true), (20.0, true, false)]
+    {
         let mut world = world_with(bin_001());
         // A bobbin on the floor, axis along world x, resting on its flanges (r = 16 mm).
         let floor_z = 0.02;
@@ -361,6 +364,7 @@ fn parallel_gripper_closes_on_a_bobbin_and_lifts_it() {
         let mut spec = ParallelJawSpec::new(0.08, [0.008, 0.020, 0.045]);
         spec.fingertip_z = 0.005;
         spec.max_force = force;
+        spec.fingers_in_multibody = in_multibody;
         arm.attach_tool(&mut world, &ToolSpec::ParallelJaw(spec))
             .unwrap();
         let down = line_path(&model, &q_above, &above, &grasp, 1.5);

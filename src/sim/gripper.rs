@@ -6,8 +6,8 @@
 //!
 //! - Parallel jaw: each finger is a dynamic body on a prismatic joint along x with a force-
 //!   limited motor. On the multibody arm the joints are multibody joints (the fingers join the
-//!   arm's reduced-coordinate tree); on the kinematic arm they are impulse joints to the kinematic
-//!   flange body. Either way the force is limited the same way: closing is a velocity motor
+//!   arm's reduced-coordinate tree) unless [`ParallelJawSpec::fingers_in_multibody`] is off; on
+//!   the kinematic arm they are impulse joints to the kinematic flange body. Either way the force is limited the same way: closing is a velocity motor
 //!   (target speed `speed`, damping `force/speed × 10`) whose force is capped at `max_force`;
 //!   once the pads are blocked by an object the motor saturates, and each finger squeezes with
 //!   exactly `max_force`. The two fingers are coupled as by a gear (each one's speed target leans
@@ -56,6 +56,13 @@ pub struct ParallelJawSpec {
     pub finger_mass: f64,
     /// Friction of the finger pads (rubber).
     pub pad_friction: f64,
+    /// On a multibody arm, put the finger joints in the arm's multibody (false: impulse joints
+    /// to the flange link, as on the kinematic arm). Off, the Panda cell's episodes run ~20 %
+    /// faster (rapier rebuilds the multibody's mass matrix every substep, at a cost growing with
+    /// the square of its 9 instead of 7 degrees of freedom), but at 70 N the impulse-jointed
+    /// pads let a 16 mm pin squeeze out sideways (seed 001: 3 of 63 attempts failed, against 0
+    /// of 60 in the multibody).
+    pub fingers_in_multibody: bool,
 }
 
 impl ParallelJawSpec {
@@ -75,6 +82,7 @@ impl ParallelJawSpec {
             speed: 0.05,
             finger_mass: 0.03,
             pad_friction: 1.0,
+            fingers_in_multibody: true,
         }
     }
 
@@ -299,7 +307,7 @@ impl SimTool {
                     joint_data.push(joint);
                 }
                 let joints = match arm.kind() {
-                    ArmKind::Multibody => {
+                    ArmKind::Multibody if g.fingers_in_multibody => {
                         let mut h = Vec::new();
                         for k in 0..2 {
                             h.push(
@@ -316,7 +324,7 @@ impl SimTool {
                         }
                         FingerJoints::Multibody([h[0], h[1]])
                     }
-                    ArmKind::Kinematic => {
+                    _ => {
                         let h0 = world.physics.impulse_joints.insert(
                             flange_body,
                             fingers[0],
