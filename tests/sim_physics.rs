@@ -326,10 +326,12 @@ fn parallel_gripper_closes_on_a_bobbin_and_lifts_it() {
         .unwrap()
         .with_tcp(&flange_T_tcp)
         .unwrap();
-    // Fingers in the arm's multibody (the default) and on impulse joints to its flange link.
-    for (force, must_hold, in_multibody) in
-        [(20.0, true, true), (0.05, false, true), (20.0, true, false)]
-    {
+    // Fingers on impulse joints to the flange link (the default) and in the arm's multibody.
+    for (force, must_hold, in_multibody) in [
+        (20.0, true, false),
+        (0.05, false, false),
+        (20.0, true, true),
+    ] {
         let mut world = world_with(bin_001());
         // A bobbin on the floor, axis along world x, resting on its flanges (r = 16 mm).
         let floor_z = 0.02;

@@ -411,14 +411,9 @@ pub fn plan_pick(
                     let kind = t.kind.clone();
                     entry.used = Some(k);
                     alternatives.push(entry);
+                    let motion = grasp_motion(i, kind, base_T_grasp, plan);
                     return Ok(PickPlan {
-                        motion: PickMotion::Grasp {
-                            candidate: i,
-                            variant: kind.variant(),
-                            alternative: kind,
-                            base_T_grasp,
-                            plan: Box::new(plan),
-                        },
+                        motion,
                         grasps,
                         tried,
                         alternatives,
@@ -474,13 +469,7 @@ pub fn plan_pick(
                 ));
                 alternatives[i].used = Some(k);
                 return Ok(PickPlan {
-                    motion: PickMotion::Grasp {
-                        candidate: i,
-                        variant: kind.variant(),
-                        alternative: kind,
-                        base_T_grasp,
-                        plan: Box::new(plan),
-                    },
+                    motion: grasp_motion(i, kind, base_T_grasp, plan),
                     grasps,
                     tried,
                     alternatives,
@@ -502,6 +491,21 @@ pub fn plan_pick(
         last_failure,
         collision: None,
     })
+}
+
+fn grasp_motion(
+    candidate: usize,
+    alternative: AlternativeKind,
+    base_T_grasp: Pose,
+    plan: GraspPlan,
+) -> PickMotion {
+    PickMotion::Grasp {
+        candidate,
+        variant: alternative.variant(),
+        alternative,
+        base_T_grasp,
+        plan: Box::new(plan),
+    }
 }
 
 /// The depth points (world frame) within reach of the tool anywhere along a candidate's final

@@ -5,9 +5,9 @@
 //! (z = 0), the cup behind it along −z, then the stem.
 //!
 //! - Parallel jaw: each finger is a dynamic body on a prismatic joint along x with a force-
-//!   limited motor. On the multibody arm the joints are multibody joints (the fingers join the
-//!   arm's reduced-coordinate tree) unless [`ParallelJawSpec::fingers_in_multibody`] is off; on
-//!   the kinematic arm they are impulse joints to the kinematic flange body. Either way the force is limited the same way: closing is a velocity motor
+//!   limited motor: an impulse joint to the flange body, or on the multibody arm, with
+//!   [`ParallelJawSpec::fingers_in_multibody`], a multibody joint in the arm's reduced-coordinate
+//!   tree. Either way the force is limited the same way: closing is a velocity motor
 //!   (target speed `speed`, damping `force/speed × 10`) whose force is capped at `max_force`;
 //!   once the pads are blocked by an object the motor saturates, and each finger squeezes with
 //!   exactly `max_force`. The two fingers are coupled as by a gear (each one's speed target leans
@@ -58,16 +58,18 @@ pub struct ParallelJawSpec {
     pub pad_friction: f64,
     /// On a multibody arm, put the finger joints in the arm's multibody (false: impulse joints
     /// to the flange link, as on the kinematic arm). Off, the Panda cell's episodes run ~20 %
-    /// faster (rapier rebuilds the multibody's mass matrix every substep, at a cost growing with
-    /// the square of its 9 instead of 7 degrees of freedom), but at 70 N the impulse-jointed
-    /// pads let a 16 mm pin squeeze out sideways (seed 001: 3 of 63 attempts failed, against 0
-    /// of 60 in the multibody).
+    /// faster: rapier rebuilds the multibody's mass matrix every substep, at a cost growing with
+    /// the square of its degrees of freedom (9 with the fingers, 7 without).
     pub fingers_in_multibody: bool,
 }
 
 impl ParallelJawSpec {
     /// A gripper with the given opening and finger size, a palm just wide enough, the fingertips
-    /// at the TCP, 20 N per finger, 0.05 m/s, 30 g fingers with rubber pads (friction 1.0).
+    /// at the TCP, 20 N per finger, 0.05 m/s, 100 g fingers (each with its share of the drive)
+    /// with rubber pads (friction 1.0), on impulse joints. With 30 g impulse-jointed fingers
+    /// the solver let a 0.55 kg cover's 16 mm pin squeeze out between 70 N pads (seed 001: 3 of
+    /// 63 attempts; 0 of 60 with 100 g): a lighter finger against a heavier object converges
+    /// worse.
     pub fn new(max_opening: f64, finger_size: [f64; 3]) -> ParallelJawSpec {
         ParallelJawSpec {
             max_opening,
@@ -80,9 +82,9 @@ impl ParallelJawSpec {
             fingertip_z: 0.0,
             max_force: 20.0,
             speed: 0.05,
-            finger_mass: 0.03,
+            finger_mass: 0.1,
             pad_friction: 1.0,
-            fingers_in_multibody: true,
+            fingers_in_multibody: false,
         }
     }
 
