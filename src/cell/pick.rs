@@ -6,13 +6,13 @@
 //! chosen (or the re-view circle). The same call serves `pickcell plan` and the simulated cell.
 
 use super::scene::{
-    check_grasp_motion, check_motion, clearance_groups, neighbour_shapes, CellScene, GroupSets,
-    MotionCollision,
+    check_grasp_motion, check_motion, clearance_groups, neighbour_shapes, object_primitives,
+    CellScene, GroupSets, MotionCollision,
 };
 use super::{Cell, CellError};
 use crate::collision::{
     points_in_swept_tool, rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings,
-    AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, NamedPrimitive, ObstacleSet,
+    AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, ObstacleSet,
 };
 use crate::perception::CameraMount;
 use crate::perception::{
@@ -558,19 +558,7 @@ fn target_shape(cell: &Cell, c: &GraspCandidate) -> Result<ObstacleSet, CellErro
         cell: cell.config.name.clone(),
         problems: vec![format!("target shape: {e}")],
     };
-    let world_T_object = cell.world_T_base * c.base_T_object;
-    let mut items = Vec::new();
-    for (k, s) in cell.config.object.shape.iter().enumerate() {
-        let name = format!("object_{}.shape{k}", c.object_id);
-        let prim =
-            crate::collision::Primitive::from_link_geometry(&name, &s.geometry).map_err(build)?;
-        items.push(NamedPrimitive::new(
-            name,
-            world_T_object * s.object_T_shape,
-            prim,
-        ));
-    }
-    ObstacleSet::from_primitives(&items).map_err(build)
+    ObstacleSet::from_primitives(&object_primitives(cell, c).map_err(build)?).map_err(build)
 }
 
 /// A planned nudge: the tool pressed lightly on top of an object that no grasp reaches (a

@@ -200,18 +200,29 @@ pub fn neighbour_shapes(
             continue;
         }
         seen.push(c.object_id);
-        let world_T_object = cell.world_T_base * c.base_T_object;
-        for (k, s) in cell.config.object.shape.iter().enumerate() {
-            let name = format!("object_{}.shape{k}", c.object_id);
-            let prim = primitive(&name, &s.geometry).map_err(build)?;
-            items.push(NamedPrimitive::new(
-                name,
-                world_T_object * s.object_T_shape,
-                prim,
-            ));
-        }
+        items.extend(object_primitives(cell, c).map_err(build)?);
     }
     ObstacleSet::from_primitives(&items).map_err(build)
+}
+
+/// A candidate's object: the model's primitives at its estimated pose (world frame), named
+/// `object_ID.shapeK`.
+pub fn object_primitives(
+    cell: &Cell,
+    c: &crate::perception::GraspCandidate,
+) -> Result<Vec<NamedPrimitive>, CollisionError> {
+    let world_T_object = cell.world_T_base * c.base_T_object;
+    let mut items = Vec::new();
+    for (k, s) in cell.config.object.shape.iter().enumerate() {
+        let name = format!("object_{}.shape{k}", c.object_id);
+        let prim = primitive(&name, &s.geometry)?;
+        items.push(NamedPrimitive::new(
+            name,
+            world_T_object * s.object_T_shape,
+            prim,
+        ));
+    }
+    Ok(items)
 }
 
 /// The pair families of a grasp-pose check or sweep, each with its margin: the tool against the
