@@ -29,8 +29,8 @@ fn random_grasps_in_the_seed_cells_respect_every_limit() {
             let z = rng.random_range(0.01..0.03);
             let yaw = rng.random_range(-1.5..1.5);
             let mut g = cell.top_down_pose_in_bin(x, y, z);
-            g.rotation = g.rotation
-                * nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), yaw);
+            g.rotation *=
+                nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), yaw);
             let plan =
                 plan_grasp(&cell.robot, &q0, &g, &AfterLift::ToView(view), &settings).unwrap();
             let s = &plan.result.samples;

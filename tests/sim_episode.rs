@@ -118,7 +118,8 @@ fn multibody_arm_stands_at_world_T_base() {
 fn every_fault_class_is_survived() {
     use pickcell::sim::FaultConfig;
     let cell = Cell::resolve("aubo_i3_bobbins").expect("built-in cell");
-    let classes: [(&str, &str, fn(&EpisodeReport) -> bool); 9] = [
+    type FaultClass = (&'static str, &'static str, fn(&EpisodeReport) -> bool);
+    let classes: [FaultClass; 9] = [
         ("keypoint noise", "[keypoint_noise]\nstd_px = 3.0\noutlier_probability = 0.2\noutlier_px = 40.0", |r| r.faults.keypoint_outliers > 0),
         ("missing keypoints", "[missing_keypoints]\nprobability = 0.3", |r| r.faults.keypoints_removed > 0),
         ("depth noise", "[depth_noise]\nstd = 0.003\nhole_probability = 0.1", |r| r.faults.depth_holes > 0),

@@ -291,31 +291,23 @@ pub fn plan_pick(
     // but a clear approach is better). (candidate, alternative, what the points were.)
     let mut deferred: Vec<(usize, usize, String)> = Vec::new();
     // Plans one alternative's motion and checks it: the plan and its check, or why not.
-    let try_motion = |world_T_grasp: &Pose,
-                      neighbours: &ObstacleSet|
-     -> Result<
-        (
-            Pose,
-            GraspPlan,
-            Result<MotionCollision, (&'static str, String)>,
-        ),
-        CellError,
-    > {
-        let base_T_grasp = base_T_world * world_T_grasp;
-        let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
-            .map_err(|e| build(vec![e.to_string()]))?;
-        let verdict = if plan.is_ok() {
-            let check = check_grasp_motion(cell, scene, &plan, neighbours)?;
-            if check.clear {
-                Ok(check)
+    let try_motion =
+        |world_T_grasp: &Pose, neighbours: &ObstacleSet| -> Result<MotionTry, CellError> {
+            let base_T_grasp = base_T_world * world_T_grasp;
+            let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
+                .map_err(|e| build(vec![e.to_string()]))?;
+            let verdict = if plan.is_ok() {
+                let check = check_grasp_motion(cell, scene, &plan, neighbours)?;
+                if check.clear {
+                    Ok(check)
+                } else {
+                    Err(("collision", format!("collision: {}", check.describe())))
+                }
             } else {
-                Err(("collision", format!("collision: {}", check.describe())))
-            }
-        } else {
-            Err(("motion", plan.result.status.describe()))
+                Err(("motion", plan.result.status.describe()))
+            };
+            Ok((base_T_grasp, plan, verdict))
         };
-        Ok((base_T_grasp, plan, verdict))
-    };
     let frame_of = |c: &GraspCandidate, kind: &AlternativeKind| -> String {
         match kind {
             AlternativeKind::OtherGrasp { name, .. } => name.clone(),
@@ -492,6 +484,14 @@ pub fn plan_pick(
         collision: None,
     })
 }
+
+/// One alternative's motion: its base-frame grasp, the plan, and the plan's collision check or
+/// why it failed (stage, reason).
+type MotionTry = (
+    Pose,
+    GraspPlan,
+    Result<MotionCollision, (&'static str, String)>,
+);
 
 fn grasp_motion(
     candidate: usize,
