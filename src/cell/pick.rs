@@ -404,14 +404,14 @@ pub fn plan_pick(
                     entry.used = Some(k);
                     alternatives.push(entry);
                     let motion = grasp_motion(i, kind, base_T_grasp, plan);
-                    return Ok(PickPlan {
-                        motion,
+                    return Ok(chosen(
                         grasps,
+                        motion,
+                        check,
                         tried,
                         alternatives,
                         last_failure,
-                        collision: Some(check),
-                    });
+                    ));
                 }
                 Err((stage, reason)) => {
                     tried.push(reject(stage, reason));
@@ -447,6 +447,13 @@ pub fn plan_pick(
             reason,
         };
         if entry.motion_plans >= cfg.max_motion_plans as usize {
+            tried.push(reject(
+                "not_planned",
+                format!(
+                    "{points}; not planned: collision.max_motion_plans = {} reached",
+                    cfg.max_motion_plans
+                ),
+            ));
             continue;
         }
         let neighbours = neighbour_shapes(cell, &grasps, c.object_id)?;
@@ -460,14 +467,15 @@ pub fn plan_pick(
                     format!("{points}; used: nothing else plans"),
                 ));
                 alternatives[i].used = Some(k);
-                return Ok(PickPlan {
-                    motion: grasp_motion(i, kind, base_T_grasp, plan),
+                let motion = grasp_motion(i, kind, base_T_grasp, plan);
+                return Ok(chosen(
                     grasps,
+                    motion,
+                    check,
                     tried,
                     alternatives,
                     last_failure,
-                    collision: Some(check),
-                });
+                ));
             }
             Err((stage, reason)) => {
                 tried.push(reject(stage, format!("{reason} (and {points})")));
@@ -492,6 +500,25 @@ type MotionTry = (
     GraspPlan,
     Result<MotionCollision, (&'static str, String)>,
 );
+
+/// The plan of a chosen grasp motion, with everything tried on the way.
+fn chosen(
+    grasps: GraspReport,
+    motion: PickMotion,
+    check: MotionCollision,
+    tried: Vec<RejectedCandidate>,
+    alternatives: Vec<ObjectAlternatives>,
+    last_failure: Option<Box<GraspPlan>>,
+) -> PickPlan {
+    PickPlan {
+        grasps,
+        motion,
+        tried,
+        alternatives,
+        last_failure,
+        collision: Some(check),
+    }
+}
 
 fn grasp_motion(
     candidate: usize,
