@@ -57,6 +57,35 @@ fn denso_usb_packs_short_episode_picks_and_never_collides() {
     assert!(r.placed >= 1, "nothing placed: {r:?}");
 }
 
+/// A 40 g bobbin squeezed at 20 N per finger with nothing else touching it must stay put in the
+/// fingers through the lift, the transfer and the full 10 s hold. With the solver's 3 PGS
+/// iterations during the grasp, seeds 500, 502 and 506 slid 5.4, 8.2 and 10.0 mm and turned up
+/// to 11.5°; with the grasp's solver settings (`WorldSettings::grasp_pgs_iterations`), 1.2–1.5
+/// mm and at most 0.4°.
+#[test]
+fn a_gripped_bobbin_does_not_creep_in_the_fingers() {
+    let cell = Cell::resolve("aubo_i3_bobbins").expect("built-in cell");
+    for seed in [500, 502, 506] {
+        let r = run_episode(&cell, &EpisodeSettings::new(seed, 1)).expect("episode runs");
+        check_safe(&r);
+        assert!(r.placed == 1, "seed {seed}: not placed: {r:?}");
+        for t in r.attempts_detail.iter().filter(|t| t.object.is_some()) {
+            let (slip, turn) = (
+                t.max_slip_mm.unwrap_or(f64::NAN),
+                t.max_turn_deg.unwrap_or(f64::NAN),
+            );
+            eprintln!(
+                "seed {seed}, attempt {}: slip {slip:.2} mm, turn {turn:.2}°",
+                t.attempt
+            );
+            assert!(
+                slip < 3.0 && turn < 3.0,
+                "seed {seed}: the bobbin crept: {t:?}"
+            );
+        }
+    }
+}
+
 /// "The bin is empty" must be true when the controller says so.
 fn check_stop_matches_truth(r: &EpisodeReport) {
     assert!(r.placed + r.remaining_in_bin <= r.objects);

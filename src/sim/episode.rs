@@ -100,6 +100,10 @@ pub struct AttemptTruth {
     pub slipped: bool,
     /// Why the grasp check failed, in words.
     pub detail: String,
+    /// Largest drift (mm) and turn (degrees, not counting turns about a symmetry axis) of the
+    /// held object relative to the TCP from the grip to the release.
+    pub max_slip_mm: Option<f64>,
+    pub max_turn_deg: Option<f64>,
     pub held_for: f64,
     /// The held object's origin in the TCP frame right after closing (mm).
     pub tcp_T_object_mm: Option<[f64; 3]>,
@@ -419,6 +423,12 @@ impl CellIo for SimCell<'_> {
         self.perceived_at_grip = self.perceived.clone();
         self.monitor = match held {
             Some(i) => {
+                if matches!(self.arm.tool, Some(SimTool::ParallelJaw(_))) {
+                    let extra = self.world.settings().grasped_object_extra_solver_iterations;
+                    self.world
+                        .set_object_extra_iterations(i, Some(extra))
+                        .map_err(io)?;
+                }
                 let obj = self.world.object_pose(i).map_err(io)?;
                 let rel = self.arm.tcp_pose(&self.world).inverse() * obj;
                 let (o, w) = (rel.translation.vector * 1e3, obj.translation.vector);
@@ -474,6 +484,8 @@ impl CellIo for SimCell<'_> {
             cause: "missed".into(),
             slipped: false,
             detail: String::new(),
+            max_slip_mm: None,
+            max_turn_deg: None,
             held_for,
             tcp_T_object_mm: self.grip_offset.map(|(o, _)| o),
             object_at_grip: self.grip_offset.map(|(_, p)| p),
@@ -495,8 +507,12 @@ impl CellIo for SimCell<'_> {
                 .unwrap_or_else(|| "nothing between the fingers when they closed".into());
         }
         if let Some(m) = monitor {
+            // Back to the pile's solver settings (an object that left the world has none).
+            let _ = self.world.set_object_extra_iterations(m.object, None);
             let r = m.finish(&self.world);
             truth.object = Some(m.object);
+            truth.max_slip_mm = Some(r.max_slip * 1e3);
+            truth.max_turn_deg = Some(r.max_slip_angle.to_degrees());
             let inside = self.world.object_inside_bin(m.object).unwrap_or(true);
             let held = in_tool == Some(m.object);
             truth.success = held && held_for + 1e-9 >= self.settings.grasp.hold_time && !inside;
@@ -682,6 +698,8 @@ fn report(
                 PickOutcome::Fault { detail } => detail.clone(),
                 _ => String::new(),
             },
+            max_slip_mm: None,
+            max_turn_deg: None,
             held_for: 0.0,
             tcp_T_object_mm: None,
             object_at_grip: None,

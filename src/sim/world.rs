@@ -96,6 +96,21 @@ pub struct WorldSettings {
     /// object creeps out of a 20 N grip at mm/s while nothing else touches it (3 of 4 seed-000
     /// attempts held); 3 holds (49 of 49 on the same episodes).
     pub pgs_iterations: usize,
+    /// PGS iterations while a parallel-jaw gripper is closed (set by the gripper, back to
+    /// `pgs_iterations` when it opens). With 3, a 40 g bobbin squeezed at 20 N per finger, with
+    /// nothing else touching it, slid 1.5–10 mm and turned up to 11.5° in the fingers between
+    /// the grip and the end of the 10 s hold (10 single-bobbin AUBO episodes, seeds 500–509).
+    /// A rubber-padded grip with 75 times the friction it needs does not creep: the creep is
+    /// the solver's. With 16 (and `grasped_object_extra_solver_iterations` = 0): 1.1–1.5 mm,
+    /// at most 0.4°.
+    pub grasp_pgs_iterations: usize,
+    /// Extra solver iterations of the object a parallel jaw holds, instead of
+    /// `object_extra_solver_iterations`, from the grip to the release. Every substep rebuilds
+    /// the arm's multibody mass matrix, so the grasp's island is cheaper with more PGS
+    /// iterations and fewer substeps: 8 PGS iterations with the 2 extra substeps held as well
+    /// (at most 1.9 mm, 1.0°) and cost the Panda cell's episode 11 % of its speed; 16 with none
+    /// make it 9 % faster than 3 with 2.
+    pub grasped_object_extra_solver_iterations: usize,
     /// Objects may fall asleep once at rest (worth 1.3× in the measured scene).
     pub objects_can_sleep: bool,
     /// Continuous collision detection on objects (thin packs falling at 4 m/s move 4 mm per step).
@@ -134,6 +149,8 @@ impl Default for WorldSettings {
             solver_iterations: 2,
             object_extra_solver_iterations: 2,
             pgs_iterations: 3,
+            grasp_pgs_iterations: 16,
+            grasped_object_extra_solver_iterations: 0,
             objects_can_sleep: true,
             object_ccd: true,
             object_angular_damping: 0.5,
@@ -163,6 +180,9 @@ impl WorldSettings {
         }
         if self.pgs_iterations == 0 {
             p.push("pgs_iterations must be >= 1".into());
+        }
+        if self.grasp_pgs_iterations == 0 {
+            p.push("grasp_pgs_iterations must be >= 1".into());
         }
         if self.solver_iterations == 0 {
             p.push("solver_iterations must be >= 1".into());
@@ -1121,6 +1141,18 @@ impl SimWorld {
         Ok(())
     }
 
+    /// Switches the PGS iterations per substep between `pgs_iterations` and, while something
+    /// is gripped, `grasp_pgs_iterations`.
+    pub fn set_grasp_solver(&mut self, gripping: bool) {
+        self.physics
+            .integration_parameters
+            .num_internal_pgs_iterations = if gripping {
+            self.settings.grasp_pgs_iterations
+        } else {
+            self.settings.pgs_iterations
+        };
+    }
+
     pub fn steps(&self) -> u64 {
         self.steps
     }
@@ -1224,6 +1256,21 @@ impl SimWorld {
             active: true,
         });
         Ok(index)
+    }
+
+    /// Sets an object's extra solver iterations (substeps of its island on top of
+    /// `solver_iterations`); `None` restores `object_extra_solver_iterations`.
+    pub fn set_object_extra_iterations(
+        &mut self,
+        index: usize,
+        extra: Option<usize>,
+    ) -> Result<(), SimError> {
+        let body = self.check_index(index)?.body;
+        let n = extra.unwrap_or(self.settings.object_extra_solver_iterations);
+        if let Some(b) = self.physics.bodies.get_mut(body) {
+            b.set_additional_solver_iterations(n);
+        }
+        Ok(())
     }
 
     /// Removes an object from the world (it was placed into the output tray); its index stays.
