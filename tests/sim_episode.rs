@@ -68,7 +68,7 @@ fn a_gripped_bobbin_does_not_creep_in_the_fingers() {
     for seed in [500, 502, 506] {
         let r = run_episode(&cell, &EpisodeSettings::new(seed, 1)).expect("episode runs");
         check_safe(&r);
-        assert!(r.placed == 1, "seed {seed}: not placed: {r:?}");
+        assert_eq!(r.placed, 1, "seed {seed}: not placed: {r:?}");
         for t in r.attempts_detail.iter().filter(|t| t.object.is_some()) {
             let (slip, turn) = (
                 t.max_slip_mm.unwrap_or(f64::NAN),
