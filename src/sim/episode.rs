@@ -401,7 +401,12 @@ impl CellIo for SimCell<'_> {
     fn grip(&mut self) -> Result<GripSensor, IoError> {
         let world = &mut self.world;
         match &mut self.arm.tool {
-            Some(SimTool::ParallelJaw(g)) => g.close(world),
+            Some(SimTool::ParallelJaw(g)) => {
+                g.close(world);
+                // A squeezed object creeps out of the pads unless friction converges (see
+                // `WorldSettings::grasp_pgs_iterations`).
+                world.set_grasp_pgs(true);
+            }
             Some(SimTool::Suction(s)) => {
                 let check = s.activate(world);
                 self.miss_reason = check.reason.map(|r| format!("no seal: {r}"));
@@ -424,10 +429,7 @@ impl CellIo for SimCell<'_> {
         self.monitor = match held {
             Some(i) => {
                 if matches!(self.arm.tool, Some(SimTool::ParallelJaw(_))) {
-                    let extra = self.world.settings().grasped_object_extra_solver_iterations;
-                    self.world
-                        .set_object_extra_iterations(i, Some(extra))
-                        .map_err(io)?;
+                    self.world.set_grasped(i, true);
                 }
                 let obj = self.world.object_pose(i).map_err(io)?;
                 let rel = self.arm.tcp_pose(&self.world).inverse() * obj;
@@ -467,7 +469,10 @@ impl CellIo for SimCell<'_> {
             .and_then(|t| t.held_object(&self.world));
         let world = &mut self.world;
         match &mut self.arm.tool {
-            Some(SimTool::ParallelJaw(g)) => g.open(world),
+            Some(SimTool::ParallelJaw(g)) => {
+                g.open(world);
+                world.set_grasp_pgs(false);
+            }
             Some(SimTool::Suction(s)) => s.release(world),
             None => {}
         }
@@ -507,8 +512,7 @@ impl CellIo for SimCell<'_> {
                 .unwrap_or_else(|| "nothing between the fingers when they closed".into());
         }
         if let Some(m) = monitor {
-            // Back to the pile's solver settings (an object that left the world has none).
-            let _ = self.world.set_object_extra_iterations(m.object, None);
+            self.world.set_grasped(m.object, false);
             let r = m.finish(&self.world);
             truth.object = Some(m.object);
             truth.max_slip_mm = Some(r.max_slip * 1e3);

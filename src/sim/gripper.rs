@@ -504,15 +504,11 @@ impl ParallelJaw {
     pub fn close(&mut self, world: &mut SimWorld) {
         self.closing = true;
         self.apply_motor(world);
-        // A squeezed object creeps out of the pads unless friction converges (see
-        // `WorldSettings::grasp_pgs_iterations`).
-        world.set_grasp_solver(true);
     }
 
     pub fn open(&mut self, world: &mut SimWorld) {
         self.closing = false;
         self.apply_motor(world);
-        world.set_grasp_solver(false);
     }
 
     pub fn is_closing(&self) -> bool {

@@ -96,9 +96,9 @@ pub struct WorldSettings {
     /// object creeps out of a 20 N grip at mm/s while nothing else touches it (3 of 4 seed-000
     /// attempts held); 3 holds (49 of 49 on the same episodes).
     pub pgs_iterations: usize,
-    /// PGS iterations while a parallel-jaw gripper is closed (set by the gripper, back to
-    /// `pgs_iterations` when it opens). With 3, a 40 g bobbin squeezed at 20 N per finger, with
-    /// nothing else touching it, slid 1.5–10 mm and turned up to 11.5° in the fingers between
+    /// PGS iterations while a parallel-jaw gripper is closed (`SimCell` switches them from the
+    /// close to the open, [`SimWorld::set_grasp_pgs`]). With 3, a 40 g bobbin squeezed at 20 N
+    /// per finger, with nothing else touching it, slid 1.5–10 mm and turned up to 11.5° in the fingers between
     /// the grip and the end of the 10 s hold (10 single-bobbin AUBO episodes, seeds 500–509).
     /// A rubber-padded grip with 75 times the friction it needs does not creep: the creep is
     /// the solver's. With 16 (and `grasped_object_extra_solver_iterations` = 0): 1.1–1.5 mm,
@@ -1141,18 +1141,6 @@ impl SimWorld {
         Ok(())
     }
 
-    /// Switches the PGS iterations per substep between `pgs_iterations` and, while something
-    /// is gripped, `grasp_pgs_iterations`.
-    pub fn set_grasp_solver(&mut self, gripping: bool) {
-        self.physics
-            .integration_parameters
-            .num_internal_pgs_iterations = if gripping {
-            self.settings.grasp_pgs_iterations
-        } else {
-            self.settings.pgs_iterations
-        };
-    }
-
     pub fn steps(&self) -> u64 {
         self.steps
     }
@@ -1258,19 +1246,35 @@ impl SimWorld {
         Ok(index)
     }
 
-    /// Sets an object's extra solver iterations (substeps of its island on top of
-    /// `solver_iterations`); `None` restores `object_extra_solver_iterations`.
-    pub fn set_object_extra_iterations(
-        &mut self,
-        index: usize,
-        extra: Option<usize>,
-    ) -> Result<(), SimError> {
-        let body = self.check_index(index)?.body;
-        let n = extra.unwrap_or(self.settings.object_extra_solver_iterations);
-        if let Some(b) = self.physics.bodies.get_mut(body) {
+    /// The grasp's PGS iterations (`grasp_pgs_iterations`) from now on, or the pile's
+    /// (`pgs_iterations`) again.
+    pub fn set_grasp_pgs(&mut self, gripping: bool) {
+        self.physics
+            .integration_parameters
+            .num_internal_pgs_iterations = if gripping {
+            self.settings.grasp_pgs_iterations
+        } else {
+            self.settings.pgs_iterations
+        };
+    }
+
+    /// An object's extra solver iterations while a parallel jaw holds it
+    /// (`grasped_object_extra_solver_iterations`), or the pile's again. An object removed since
+    /// has none to set.
+    pub fn set_grasped(&mut self, object: usize, held: bool) {
+        let n = if held {
+            self.settings.grasped_object_extra_solver_iterations
+        } else {
+            self.settings.object_extra_solver_iterations
+        };
+        let body = self
+            .objects
+            .get(object)
+            .filter(|o| o.active)
+            .map(|o| o.body);
+        if let Some(b) = body.and_then(|h| self.physics.bodies.get_mut(h)) {
             b.set_additional_solver_iterations(n);
         }
-        Ok(())
     }
 
     /// Removes an object from the world (it was placed into the output tray); its index stays.
