@@ -307,6 +307,9 @@ struct Run<'a, Io: CellIo> {
     io: &'a mut Io,
     report: RunReport,
     avoided: Vec<Avoided>,
+    /// The re-view arcs flown since the arm left the view pose, each reversed: a collision-free
+    /// way back when the direct joint move to the view is not.
+    review_unwind: Vec<Trajectory>,
 }
 
 /// Runs the controller until the bin is empty, nothing is feasible, a budget is spent or the
@@ -339,6 +342,7 @@ pub fn run_controller<Io: CellIo>(
             events: Vec::new(),
         },
         avoided: Vec::new(),
+        review_unwind: Vec::new(),
     };
     let stop = match run.main_loop() {
         Ok(s) => s,
@@ -418,9 +422,58 @@ impl<Io: CellIo> Run<'_, Io> {
 
     /// A checked joint move from the current reading to `goal`, executed.
     fn joint_move(&mut self, goal: &[f64], phase: Phase) -> Result<Execution, Stop> {
+        match self.checked_joint_move(goal, phase)? {
+            Some(Ok(traj)) => Ok(self.io.execute(&traj, 0..traj.len())?),
+            Some(Err(collision)) => Err(Stop::Io(IoError {
+                device: "planner",
+                message: format!("the joint move ({}) would collide: {collision}", phase.name()),
+            })),
+            None => Ok(Execution::default()),
+        }
+    }
+
+    /// To the view pose `view_q`: the direct joint move, or, when that would collide after
+    /// re-view arcs, back along the arcs first.
+    fn move_to_view(&mut self, view_q: &[f64]) -> Result<(), Stop> {
+        let unwind = std::mem::take(&mut self.review_unwind);
+        let collision = match self.checked_joint_move(view_q, Phase::ToView)? {
+            Some(Ok(traj)) => {
+                self.io.execute(&traj, 0..traj.len())?;
+                return Ok(());
+            }
+            None => return Ok(()),
+            Some(Err(collision)) => collision,
+        };
+        if unwind.is_empty() {
+            return Err(Stop::Io(IoError {
+                device: "planner",
+                message: format!("the joint move (to_view) would collide: {collision}"),
+            }));
+        }
+        self.event(
+            "view",
+            format!(
+                "the direct move would collide ({collision}); back along {} re-view arc(s)",
+                unwind.len()
+            ),
+        );
+        for arc in unwind.iter().rev() {
+            self.io.execute(arc, 0..arc.len())?;
+        }
+        self.joint_move(view_q, Phase::ToView)?;
+        Ok(())
+    }
+
+    /// A joint move from the current reading to `goal`, planned and checked: `None` when
+    /// already there, `Some(Err(why))` when it would collide.
+    fn checked_joint_move(
+        &mut self,
+        goal: &[f64],
+        phase: Phase,
+    ) -> Result<Option<Result<Trajectory, String>>, Stop> {
         let start = self.start_q()?;
         if start.iter().zip(goal).all(|(a, b)| (a - b).abs() < 1e-4) {
-            return Ok(Execution::default());
+            return Ok(None);
         }
         let traj = plan_joint_move(
             &self.cell.robot,
@@ -436,18 +489,11 @@ impl<Io: CellIo> Run<'_, Io> {
             })
         })?;
         let check = check_motion(self.cell, self.scene, &traj, None)?;
-        if !check.clear {
-            return Err(Stop::Io(IoError {
-                device: "planner",
-                message: format!(
-                    "the joint move ({}) would collide: {}",
-                    phase.name(),
-                    check.describe()
-                ),
-            }));
-        }
-        let n = traj.len();
-        Ok(self.io.execute(&traj, 0..n)?)
+        Ok(Some(if check.clear {
+            Ok(traj)
+        } else {
+            Err(check.describe())
+        }))
     }
 
     fn main_loop(&mut self) -> Result<StopReason, Stop> {
@@ -474,7 +520,7 @@ impl<Io: CellIo> Run<'_, Io> {
                 Next::View => {
                     self.event("view", String::new());
                     let view_q = self.view_q(view_index)?;
-                    self.joint_move(&view_q, Phase::ToView)?;
+                    self.move_to_view(&view_q)?;
                     0
                 }
                 Next::PerceiveHere(k) => k,
@@ -575,6 +621,8 @@ impl<Io: CellIo> Run<'_, Io> {
                     self.event("review", format!("re-view {}", review_attempt + 1));
                     let n = plan.result.samples.len();
                     self.io.execute(&plan.result.samples, 0..n)?;
+                    self.review_unwind
+                        .push(plan.result.samples.reversed(Phase::ToView));
                     next = Next::PerceiveHere(review_attempt + 1);
                 }
                 PickMotion::None
@@ -704,6 +752,8 @@ impl<Io: CellIo> Run<'_, Io> {
         samples: &Trajectory,
         attempt: &mut Attempt,
     ) -> Result<PickOutcome, Stop> {
+        // The plan returns to the view pose: the re-view arcs are no way back any more.
+        self.review_unwind.clear();
         let n = samples.len();
         // The grasp is the last sample of the near segment.
         let grasp_end = samples
@@ -812,6 +862,8 @@ impl<Io: CellIo> Run<'_, Io> {
             ),
         );
         let samples = &n.plan.result.samples;
+        // The nudge returns to the view pose (see `plan_nudge`).
+        self.review_unwind.clear();
         self.io.execute(samples, 0..samples.len())?;
         self.report.nudges += 1;
         Ok(true)

@@ -91,7 +91,9 @@ impl EpisodeSettings {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct AttemptTruth {
     pub attempt: u32,
-    /// The simulated object in the gripper after closing, if any.
+    /// The simulated object gripped: between the fingers (or on the cup) after closing, or, for
+    /// a jaw, the first to come between both fingers while they stayed closed (a finger that
+    /// closed on a moving or pushed object reaches it a little later).
     pub object: Option<usize>,
     /// Held from the grip to the release within the slip limits, for at least the hold time.
     pub success: bool,
@@ -104,10 +106,15 @@ pub struct AttemptTruth {
     /// held object relative to the TCP from the grip to the release.
     pub max_slip_mm: Option<f64>,
     pub max_turn_deg: Option<f64>,
+    /// Time from the grip (the object gripped, or the end of closing when none was) to the
+    /// release (s).
     pub held_for: f64,
-    /// The held object's origin in the TCP frame right after closing (mm).
+    /// How long after the end of closing the object came between both fingers (s; 0 when it
+    /// already was).
+    pub gripped_late_s: Option<f64>,
+    /// The held object's origin in the TCP frame when gripped (mm).
     pub tcp_T_object_mm: Option<[f64; 3]>,
-    /// World position of the held object right after closing (m).
+    /// World position of the held object when gripped (m).
     pub object_at_grip: Option<[f64; 3]>,
     /// The simulated object behind the detection the controller picked (None when its id was
     /// not one the capture made, e.g. injected garbage).
@@ -201,7 +208,13 @@ pub struct SimCell<'a> {
     faults: FaultInjector,
     /// Truth of the current grasp.
     monitor: Option<GraspMonitor>,
+    /// End of the last close (world time), until the release.
     grip_time: Option<f64>,
+    /// When the held object was gripped (world time): the end of closing, or later for a jaw
+    /// that closed with no object between both fingers yet.
+    gripped_at: Option<f64>,
+    /// A jaw closed on nothing between both fingers: look for an object that comes between them.
+    awaiting_grip: bool,
     pub truths: Vec<AttemptTruth>,
     /// Pairs in contact at the last tick (for counting events, not ticks).
     in_contact: Vec<(Owner, Owner)>,
@@ -269,6 +282,15 @@ impl SimCell<'_> {
         }
         if let Some(m) = &mut self.monitor {
             m.update(&self.world, &self.arm);
+        } else if self.awaiting_grip {
+            let held = self
+                .arm
+                .tool
+                .as_ref()
+                .and_then(|t| t.held_object(&self.world));
+            if let Some(i) = held {
+                self.start_grip(i)?;
+            }
         }
         let now: Vec<(Owner, Owner, f64)> = self
             .world
@@ -284,6 +306,27 @@ impl SimCell<'_> {
             }
         }
         self.in_contact = now.into_iter().map(|(a, b, _)| (a, b)).collect();
+        Ok(())
+    }
+
+    /// Object `i` is gripped now: the truth monitors it from here to the release.
+    fn start_grip(&mut self, i: usize) -> Result<(), IoError> {
+        self.awaiting_grip = false;
+        if matches!(self.arm.tool, Some(SimTool::ParallelJaw(_))) {
+            self.world.set_grasped(i, true);
+        }
+        let now = self.world.time();
+        let obj = self.world.object_pose(i).map_err(io)?;
+        let rel = self.arm.tcp_pose(&self.world).inverse() * obj;
+        let (o, w) = (rel.translation.vector * 1e3, obj.translation.vector);
+        self.grip_offset = Some(([o.x, o.y, o.z], [w.x, w.y, w.z]));
+        self.gripped_at = Some(now);
+        // A slip, when injected, happens somewhere in the lift and transfer.
+        self.pending_slip = self.faults.slip(SLIP_WINDOW).map(|e| (now + e.at, e));
+        self.monitor = Some(
+            GraspMonitor::start(&self.world, &self.arm, i, self.settings.grasp.clone())
+                .map_err(io)?,
+        );
         Ok(())
     }
 
@@ -426,40 +469,40 @@ impl CellIo for SimCell<'_> {
             .and_then(|t| t.held_object(&self.world));
         self.grip_time = Some(self.world.time());
         self.perceived_at_grip = self.perceived.clone();
-        self.monitor = match held {
-            Some(i) => {
-                if matches!(self.arm.tool, Some(SimTool::ParallelJaw(_))) {
-                    self.world.set_grasped(i, true);
-                }
-                let obj = self.world.object_pose(i).map_err(io)?;
-                let rel = self.arm.tcp_pose(&self.world).inverse() * obj;
-                let (o, w) = (rel.translation.vector * 1e3, obj.translation.vector);
-                self.grip_offset = Some(([o.x, o.y, o.z], [w.x, w.y, w.z]));
-                // A slip, when injected, happens somewhere in the lift and transfer.
-                self.pending_slip = self
-                    .faults
-                    .slip(SLIP_WINDOW)
-                    .map(|e| (self.world.time() + e.at, e));
-                Some(
-                    GraspMonitor::start(&self.world, &self.arm, i, self.settings.grasp.clone())
-                        .map_err(io)?,
-                )
+        match held {
+            Some(i) => self.start_grip(i)?,
+            // The jaw's drive stops when one finger meets an object; one pushed along by that
+            // finger reaches the other a moment later, and is then as gripped as any (the
+            // truth judges it from then on). A cup seals at once or not at all.
+            None => {
+                self.monitor = None;
+                self.awaiting_grip = matches!(self.arm.tool, Some(SimTool::ParallelJaw(_)));
             }
-            None => None,
-        };
+        }
         Ok(self.sensor())
     }
 
     fn hold(&mut self, duration: f64) -> Result<GripSensor, IoError> {
         // The grasp check counts the hold from the grip: dwell at least until it is complete.
-        let since = self.grip_time.map_or(0.0, |t| self.world.time() - t);
+        let since = self
+            .gripped_at
+            .or(self.grip_time)
+            .map_or(0.0, |t| self.world.time() - t);
         let wait = duration.max(self.settings.grasp.hold_time - since);
         self.hold_still(wait)?;
         Ok(self.sensor())
     }
 
     fn release(&mut self) -> Result<(), IoError> {
-        let held_for = self.grip_time.map_or(0.0, |t| self.world.time() - t);
+        let held_for = self
+            .gripped_at
+            .or(self.grip_time)
+            .map_or(0.0, |t| self.world.time() - t);
+        let gripped_late_s = match (self.gripped_at, self.grip_time) {
+            (Some(a), Some(g)) => Some(a - g),
+            _ => None,
+        };
+        self.awaiting_grip = false;
         let monitor = self.monitor.take();
         // Truth before opening: is the gripped object still in the fingers (or on the cup)?
         let in_tool = self
@@ -492,6 +535,7 @@ impl CellIo for SimCell<'_> {
             max_slip_mm: None,
             max_turn_deg: None,
             held_for,
+            gripped_late_s,
             tcp_T_object_mm: self.grip_offset.map(|(o, _)| o),
             object_at_grip: self.grip_offset.map(|(_, p)| p),
             target: None,
@@ -543,6 +587,7 @@ impl CellIo for SimCell<'_> {
         }
         self.hold_still(self.grip_duration())?;
         self.grip_time = None;
+        self.gripped_at = None;
         self.grip_offset = None;
         self.truths.push(truth);
         self.attempt += 1;
@@ -619,6 +664,8 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
         faults,
         monitor: None,
         grip_time: None,
+        gripped_at: None,
+        awaiting_grip: false,
         truths: Vec::new(),
         in_contact: Vec::new(),
         collisions: Vec::new(),
@@ -705,6 +752,7 @@ fn report(
             max_slip_mm: None,
             max_turn_deg: None,
             held_for: 0.0,
+            gripped_late_s: None,
             tcp_T_object_mm: None,
             object_at_grip: None,
             target: None,

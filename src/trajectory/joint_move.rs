@@ -142,3 +142,46 @@ pub fn plan_joint_move(
     }
     Ok(traj)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A quintic move run backwards is the move planned the other way: same samples, velocities
+    /// negated, accelerations kept, poses retraced.
+    #[test]
+    fn a_reversed_move_is_the_move_planned_back() {
+        let model = RobotModel::builtin("aubo_i3").unwrap();
+        let q0 = model.mid_configuration();
+        let q1: Vec<f64> = q0
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.2 - 0.07 * i as f64)
+            .collect();
+        let s = JointMoveSettings::default();
+        let there = plan_joint_move(&model, &q0, &q1, Phase::ToPlace, &s).unwrap();
+        let back = plan_joint_move(&model, &q1, &q0, Phase::ToView, &s).unwrap();
+        let rev = there.reversed(Phase::ToView);
+        assert_eq!(rev.len(), back.len());
+        assert_eq!(rev.phase, back.phase);
+        for k in 0..rev.len() {
+            assert!((rev.t[k] - back.t[k]).abs() < 1e-9, "t at {k}");
+            for (name, a, b) in [
+                ("q", rev.q_at(k), back.q_at(k)),
+                ("qdot", rev.qdot_at(k), back.qdot_at(k)),
+                ("qddot", rev.qddot_at(k), back.qddot_at(k)),
+            ] {
+                for (x, y) in a.iter().zip(b) {
+                    assert!((x - y).abs() < 1e-9, "{name} at sample {k}: {x} vs {y}");
+                }
+            }
+            let d = rev.reached[k].translation.vector - back.reached[k].translation.vector;
+            assert!(d.norm() < 1e-9, "reached pose at sample {k}");
+        }
+        // Twice reversed is the original.
+        let twice = rev.reversed(Phase::ToPlace);
+        assert_eq!(twice.q, there.q);
+        assert_eq!(twice.qdot, there.qdot);
+        assert_eq!(twice.phase, there.phase);
+    }
+}

@@ -302,6 +302,38 @@ impl Trajectory {
         &self.qddot[k * self.dof..(k + 1) * self.dof]
     }
 
+    /// The same motion run backwards, every sample marked `phase`: it passes through the same
+    /// configurations (so the same collision verdict holds), with velocities negated and
+    /// accelerations kept (d²/dt² of q(T − t) is q̈(T − t)).
+    pub fn reversed(&self, phase: Phase) -> Trajectory {
+        let n = self.dof;
+        let len = self.len();
+        let end = self.t.last().copied().unwrap_or(0.0);
+        let rows = |v: &[f64], sign: f64| -> Vec<f64> {
+            (0..len)
+                .rev()
+                .flat_map(|k| v[k * n..(k + 1) * n].iter().map(move |x| sign * x))
+                .collect()
+        };
+        let back = |v: &[f64]| v.iter().rev().copied().collect::<Vec<f64>>();
+        Trajectory {
+            dof: n,
+            dt: self.dt,
+            t: self.t.iter().rev().map(|t| end - t).collect(),
+            q: rows(&self.q, 1.0),
+            qdot: rows(&self.qdot, -1.0),
+            qddot: rows(&self.qddot, 1.0),
+            reached: self.reached.iter().rev().copied().collect(),
+            desired: self.desired.iter().rev().copied().collect(),
+            position_error: back(&self.position_error),
+            orientation_error: back(&self.orientation_error),
+            sigma_min: back(&self.sigma_min),
+            manipulability: back(&self.manipulability),
+            phase: vec![phase; len],
+            bounded: self.bounded.iter().rev().copied().collect(),
+        }
+    }
+
     /// Index of the sample nearest to time t.
     pub fn index_at(&self, t: f64) -> Option<usize> {
         if self.is_empty() {
