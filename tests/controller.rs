@@ -4,13 +4,16 @@
 //! about the state machine's decisions.
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use pickcell::cell::{check_motion, plan_pick, CellConfig, PickMotion};
 use pickcell::cell::{
     collision_scene, plan_settings, run_controller, Cell, CellIo, ControllerSettings, Execution,
     GripSensor, IoError, Perception, PickOutcome, StopReason,
 };
+use pickcell::model::ShapeGeometry;
 use pickcell::perception::synthetic::SyntheticSettings;
+use pickcell::perception::PerceptionInput;
 use pickcell::spatial::Pose;
-use pickcell::trajectory::Trajectory;
+use pickcell::trajectory::{plan_joint_move, Phase, Trajectory};
 use std::ops::Range;
 
 struct ScriptedCell<'a> {
@@ -25,6 +28,10 @@ struct ScriptedCell<'a> {
     /// Perception sees nothing while the arm is at this configuration.
     blind_at: Option<Vec<f64>>,
     captures: u64,
+    /// Captures returned as they are, in order, before the synthetic renderer takes over.
+    replay: Vec<Perception>,
+    /// Every motion executed: (phase of its first sample, first and last configuration).
+    executed: Vec<(Phase, Vec<f64>, Vec<f64>)>,
 }
 
 impl<'a> ScriptedCell<'a> {
@@ -38,6 +45,8 @@ impl<'a> ScriptedCell<'a> {
             holding: false,
             blind_at: None,
             captures: 0,
+            replay: Vec::new(),
+            executed: Vec::new(),
         }
     }
 }
@@ -53,6 +62,11 @@ impl CellIo for ScriptedCell<'_> {
 
     fn perceive(&mut self, review_attempt: u32) -> Result<Perception, IoError> {
         self.captures += 1;
+        if !self.replay.is_empty() {
+            let mut p = self.replay.remove(0);
+            p.input.review_attempt = review_attempt;
+            return Ok(p);
+        }
         let blind = self
             .blind_at
             .as_ref()
@@ -84,6 +98,11 @@ impl CellIo for ScriptedCell<'_> {
     ) -> Result<Execution, IoError> {
         let end = range.end.min(trajectory.len());
         if end > range.start {
+            self.executed.push((
+                trajectory.phase[range.start],
+                trajectory.q_at(range.start).to_vec(),
+                trajectory.q_at(end - 1).to_vec(),
+            ));
             self.q = trajectory.q_at(end - 1).to_vec();
             self.time += (end - range.start) as f64 * trajectory.dt;
         }
@@ -214,4 +233,104 @@ fn an_empty_view_moves_on_to_the_next_view_pose() {
                 .empty_views_to_stop
                 .max(cell.view_configurations.len() as u32) as usize
     );
+}
+
+fn close(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6)
+}
+
+/// After a re-view arc, the direct joint move to the next view pose is blocked (an obstacle is
+/// put on it): the controller flies the arc backwards, then moves on, instead of stopping.
+#[test]
+fn a_blocked_way_back_from_a_review_retraces_the_arc() {
+    let base = Cell::resolve("panda_auto_parts").unwrap();
+    assert!(base.view_configurations.len() >= 2);
+    let dir = std::path::Path::new("tests/data/perception");
+    let input =
+        PerceptionInput::from_file(&dir.join("panda_auto_parts_few_keypoints.json")).unwrap();
+    let depth = input.load_depth(dir).unwrap();
+    let capture = Perception {
+        input: input.clone(),
+        depth: depth.clone(),
+    };
+    let (view0, view1) = (
+        base.view_configurations[0].clone(),
+        base.view_configurations[1].clone(),
+    );
+    // The re-view the controller will fly from view 0, and the direct way from its end to view 1.
+    let plan = plan_settings(&base).unwrap();
+    let scene = collision_scene(&base).unwrap();
+    let d = depth.as_ref().map(|(img, cam)| (img, *cam));
+    let pick = plan_pick(&base, &scene, &input, d, &view0, &plan).unwrap();
+    let PickMotion::Review { plan: review } = &pick.motion else {
+        panic!("expected a re-view: {:?}", pick.tried);
+    };
+    let arc = &review.result.samples;
+    let arc_end = arc.q_at(arc.len() - 1).to_vec();
+    let settings = settings(&base);
+    let direct = plan_joint_move(
+        &base.robot,
+        &arc_end,
+        &view1,
+        Phase::ToView,
+        &settings.transfer,
+    )
+    .unwrap();
+    let around = plan_joint_move(
+        &base.robot,
+        &view0,
+        &view1,
+        Phase::ToView,
+        &settings.transfer,
+    )
+    .unwrap();
+    // A small post on the direct move (at its TCP) that the arc and the move from view 0 to
+    // view 1 clear: the first such point along the direct move.
+    let with_post = |k: usize| {
+        let p = base.world_T_base * base.base_T_tcp(direct.q_at(k)).unwrap().translation.vector;
+        let mut config: CellConfig = base.config.clone();
+        config.obstacles.push(pickcell::cell::ObstacleConfig {
+            name: "post".into(),
+            world_T_obstacle: Pose::from_parts(Translation3::from(p), UnitQuaternion::identity()),
+            shape: ShapeGeometry::Sphere { radius: 0.02 },
+            allowed_contacts: Vec::new(),
+        });
+        let cell = Cell::new(config).unwrap();
+        let scene = collision_scene(&cell).unwrap();
+        let clear = |t: &Trajectory| check_motion(&cell, &scene, t, None).unwrap().clear;
+        (!clear(&direct) && clear(arc) && clear(&around)).then_some((cell, scene))
+    };
+    let (cell, scene) = (0..direct.len())
+        .step_by(50)
+        .find_map(with_post)
+        .expect("a point of the direct move that blocks only it");
+
+    // The capture asks for a re-view; after it the camera sees nothing (the part is out of
+    // view), so the controller goes on to view pose 1.
+    let mut io = ScriptedCell::new(&cell, Vec::new(), vec![]);
+    io.replay = vec![capture];
+    let report = run_controller(&cell, &scene, &plan, &settings, &mut io).unwrap();
+    assert_eq!(report.stop, StopReason::BinEmpty, "{:?}", report.events);
+    assert_eq!(report.reviews, 1);
+    assert!(
+        report
+            .events
+            .iter()
+            .any(|e| e.state == "view" && e.detail.contains("back along 1 re-view arc(s)")),
+        "{:?}",
+        report.events
+    );
+    // The arc out, the same arc back, then view 0 → view 1.
+    let k = io
+        .executed
+        .iter()
+        .position(|(p, _, _)| *p == Phase::ReviewArc)
+        .unwrap();
+    let (_, out_start, out_end) = &io.executed[k];
+    let (back_phase, back_start, back_end) = &io.executed[k + 1];
+    assert_eq!(*back_phase, Phase::ToView);
+    assert!(close(back_start, out_end) && close(back_end, out_start));
+    assert!(close(out_start, &view0));
+    let (_, to_start, to_end) = &io.executed[k + 2];
+    assert!(close(to_start, &view0) && close(to_end, &view1));
 }

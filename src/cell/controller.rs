@@ -246,6 +246,9 @@ pub struct Attempt {
     /// Wall time spent in perception and planning for this attempt (s).
     pub compute_time: f64,
     pub max_tracking_error: f64,
+    /// Depth points no model explains inside the open tool along the chosen final approach (0
+    /// unless nothing without them planned; see `PickMotion::Grasp`).
+    pub unexplained_depth_points: usize,
 }
 
 /// A state change, for the episode log.
@@ -426,7 +429,10 @@ impl<Io: CellIo> Run<'_, Io> {
             Some(Ok(traj)) => Ok(self.io.execute(&traj, 0..traj.len())?),
             Some(Err(collision)) => Err(Stop::Io(IoError {
                 device: "planner",
-                message: format!("the joint move ({}) would collide: {collision}", phase.name()),
+                message: format!(
+                    "the joint move ({}) would collide: {collision}",
+                    phase.name()
+                ),
             })),
             None => Ok(Execution::default()),
         }
@@ -699,6 +705,7 @@ impl<Io: CellIo> Run<'_, Io> {
                     candidate,
                     variant,
                     plan,
+                    unexplained_depth_points,
                     ..
                 } => {
                     infeasible_views = 0;
@@ -718,6 +725,7 @@ impl<Io: CellIo> Run<'_, Io> {
                         outcome: PickOutcome::Missed,
                         compute_time: compute,
                         max_tracking_error: 0.0,
+                        unexplained_depth_points,
                     };
                     attempt.outcome = match self.execute_pick(&plan.result.samples, &mut attempt) {
                         Ok(o) => o,

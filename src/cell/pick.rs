@@ -114,6 +114,9 @@ pub enum PickMotion {
         alternative: AlternativeKind,
         base_T_grasp: Pose,
         plan: Box<GraspPlan>,
+        /// Depth points no model explains inside the open tool along the final approach: 0
+        /// unless no alternative without them planned (then the fewest of those that did).
+        unexplained_depth_points: usize,
     },
     Review {
         plan: Box<ReviewPlan>,
@@ -288,8 +291,8 @@ pub fn plan_pick(
     let sweep = cell.config.motion.approach_distance;
     // Alternatives whose final approach meets depth points no model explains: tried only when
     // no other alternative of any candidate plans (a finger may well push a neighbour aside,
-    // but a clear approach is better). (candidate, alternative, what the points were.)
-    let mut deferred: Vec<(usize, usize, String)> = Vec::new();
+    // but a clear approach is better). (candidate, alternative, point count, what they were.)
+    let mut deferred: Vec<(usize, usize, usize, String)> = Vec::new();
     // Plans one alternative's motion and checks it: the plan and its check, or why not.
     let try_motion =
         |world_T_grasp: &Pose, neighbours: &ObstacleSet| -> Result<MotionTry, CellError> {
@@ -388,7 +391,7 @@ pub fn plan_pick(
                         cfg.min_depth_points
                     );
                     tried.push(reject("depth_points", format!("{why}; deferred")));
-                    deferred.push((i, k, why));
+                    deferred.push((i, k, hits.count, why));
                     continue;
                 }
             }
@@ -403,7 +406,7 @@ pub fn plan_pick(
                     let kind = t.kind.clone();
                     entry.used = Some(k);
                     alternatives.push(entry);
-                    let motion = grasp_motion(i, kind, base_T_grasp, plan);
+                    let motion = grasp_motion(i, kind, base_T_grasp, plan, 0);
                     return Ok(chosen(
                         grasps,
                         motion,
@@ -433,8 +436,10 @@ pub fn plan_pick(
         }
         alternatives.push(entry);
     }
-    // Second pass: the deferred alternatives, in the same order.
-    for (i, k, points) in deferred {
+    // Second pass: the deferred alternatives, fewest points first (the more of the tool's
+    // volume an unseen object fills, the harder the push), rank order among equals.
+    deferred.sort_by_key(|d| d.2);
+    for (i, k, count, points) in deferred {
         let c = &grasps.candidates[i];
         let entry = &alternatives[i];
         let t = &entry.report.tried[k];
@@ -467,7 +472,7 @@ pub fn plan_pick(
                     format!("{points}; used: nothing else plans"),
                 ));
                 alternatives[i].used = Some(k);
-                let motion = grasp_motion(i, kind, base_T_grasp, plan);
+                let motion = grasp_motion(i, kind, base_T_grasp, plan, count);
                 return Ok(chosen(
                     grasps,
                     motion,
@@ -525,6 +530,7 @@ fn grasp_motion(
     alternative: AlternativeKind,
     base_T_grasp: Pose,
     plan: GraspPlan,
+    unexplained_depth_points: usize,
 ) -> PickMotion {
     PickMotion::Grasp {
         candidate,
@@ -532,6 +538,7 @@ fn grasp_motion(
         alternative,
         base_T_grasp,
         plan: Box::new(plan),
+        unexplained_depth_points,
     }
 }
 

@@ -99,10 +99,12 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
             alternative,
             base_T_grasp,
             plan,
+            unexplained_depth_points,
         } => (
             "grasp",
             {
                 let mut c = candidate_json(&pick.grasps.candidates[*candidate]);
+                c["unexplained_depth_points"] = json!(unexplained_depth_points);
                 c["detected_base_T_grasp"] = c["base_T_grasp"].clone();
                 c["base_T_grasp"] = pose_json(base_T_grasp);
                 c["variant"] = json!(variant);

@@ -135,6 +135,9 @@ pub struct AttemptTruth {
     pub controller_outcome: String,
     /// The grasp the controller used and which alternative of it (`as_detected`, `tilted`, ...).
     pub grasp: String,
+    /// Depth points no model explains inside the open tool along the final approach the
+    /// controller chose (0 unless nothing without them planned).
+    pub unexplained_depth_points: usize,
     pub variant: String,
     pub cycle_time: f64,
     pub compute_time: f64,
@@ -545,6 +548,7 @@ impl CellIo for SimCell<'_> {
             perceived: std::mem::take(&mut self.perceived_at_grip),
             controller_outcome: String::new(),
             grasp: String::new(),
+            unexplained_depth_points: 0,
             variant: String::new(),
             cycle_time: 0.0,
             compute_time: 0.0,
@@ -716,6 +720,7 @@ fn report(
     for (t, a) in truths.iter_mut().zip(&run.attempts) {
         t.controller_outcome = a.outcome.cause().into();
         t.grasp = a.grasp.clone();
+        t.unexplained_depth_points = a.unexplained_depth_points;
         t.variant = a.variant.into();
         t.cycle_time = a.end_time - a.start_time;
         t.compute_time = a.compute_time;
@@ -762,6 +767,7 @@ fn report(
             perceived: Perceived::default(),
             controller_outcome: a.outcome.cause().into(),
             grasp: a.grasp.clone(),
+            unexplained_depth_points: a.unexplained_depth_points,
             variant: a.variant.into(),
             cycle_time: a.end_time - a.start_time,
             compute_time: a.compute_time,
