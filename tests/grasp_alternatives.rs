@@ -506,6 +506,52 @@ fn a_bobbin_no_grasp_reaches_is_nudged_away_from_its_wall() {
 }
 
 #[test]
+fn a_bobbin_locked_in_the_pile_is_nudged_away_from_its_neighbour() {
+    use pickcell::cell::{plan_nudge, NudgeSettings};
+    let cell = Cell::resolve("aubo_i3_bobbins").unwrap();
+    let scene = collision_scene(&cell).unwrap();
+    let settings = plan_settings(&cell).unwrap();
+    let q0 = cell.view_configurations[0].clone();
+    // Two parallel bobbins in the middle of the bin, 8 mm between their flanges.
+    let objects = in_bin(
+        &cell,
+        &[(-0.02, 0.0, 0.016, FRAC_PI_2), (0.02, 0.0, 0.016, FRAC_PI_2)],
+    );
+    let grasps = grasps_seen(&cell, &objects);
+    let nudge = NudgeSettings::default();
+    let n = plan_nudge(&cell, &scene, &grasps, &q0, &settings, &nudge)
+        .unwrap()
+        .unwrap_or_else(|r| panic!("no nudge: {r:?}"));
+    assert_eq!(n.away_from, "neighbour");
+    assert!(n.plan.is_ok() && n.collision.clear);
+    // Level, along the bin's x, away from the other bobbin.
+    let c = grasps
+        .candidates
+        .iter()
+        .find(|c| c.object_id == n.object_id)
+        .unwrap();
+    let centre_bin = cell.base_T_bin().rotation.inverse()
+        * (c.base_T_object.translation.vector - cell.base_T_bin().translation.vector);
+    let d_bin = cell.base_T_bin().rotation.inverse() * n.direction;
+    assert!(d_bin.z.abs() < 1e-9 && d_bin.x.abs() > 0.99, "{d_bin:?}");
+    assert!(d_bin.x * centre_bin.x > 0.0, "{d_bin:?} at {centre_bin:?}");
+    // Farther apart than the nudge reaches, neither is nudged, and the reason says why.
+    let apart = NudgeSettings {
+        max_neighbour_distance: 0.03,
+        ..nudge
+    };
+    let reasons = plan_nudge(&cell, &scene, &grasps, &q0, &settings, &apart)
+        .unwrap()
+        .unwrap_err();
+    assert!(
+        reasons
+            .iter()
+            .any(|r| r.contains("nearest neighbour") && r.contains("(nudges within 30 mm)")),
+        "{reasons:?}"
+    );
+}
+
+#[test]
 fn a_neighbour_the_detector_missed_is_seen_in_the_depth_and_avoided() {
     // The scene of `a_neighbour_under_a_finger_forces_another_grasp`, but the detector reports
     // only cover 0: cover 1's front pin, where cover 0's left finger would go, is in the depth

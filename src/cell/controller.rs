@@ -861,12 +861,13 @@ impl<Io: CellIo> Run<'_, Io> {
             "nudge",
             format!(
                 "object {}: no grasp plans; pressing on it and dragging it {:.0} mm along \
-                 [{:.2}, {:.2}, {:.2}] away from the wall",
+                 [{:.2}, {:.2}, {:.2}] away from the {}",
                 n.object_id,
                 settings.drag * 1e3,
                 d.x,
                 d.y,
-                d.z
+                d.z,
+                n.away_from
             ),
         );
         let samples = &n.plan.result.samples;

@@ -595,15 +595,18 @@ fn target_shape(cell: &Cell, c: &GraspCandidate) -> Result<ObstacleSet, CellErro
     ObstacleSet::from_primitives(&object_primitives(cell, c).map_err(build)?).map_err(build)
 }
 
-/// A planned nudge: the tool pressed lightly on top of an object that no grasp reaches (a
-/// bobbin along a wall, where a finger would have to go between tube and wall) and dragged
-/// away from the nearest wall, which rolls or slides it into the open; then back to the view.
+/// A planned nudge: the tool pressed lightly on top of an object that no grasp reaches and
+/// dragged, which rolls or slides it into the open; then back to the view. A bobbin along a
+/// wall (a finger would have to go between tube and wall) is dragged away from the wall; one
+/// locked in the pile, away from its nearest estimated neighbour.
 #[derive(Debug, Clone)]
 pub struct NudgePlan {
     pub object_id: u64,
     /// Where the tool presses (base frame) and the unit drag direction (base frame, level).
     pub press_point: Vector3<f64>,
     pub direction: Vector3<f64>,
+    /// What it is dragged away from: `wall` or `neighbour`.
+    pub away_from: &'static str,
     pub plan: GraspPlan,
     pub collision: MotionCollision,
 }
@@ -615,8 +618,12 @@ pub struct NudgeSettings {
     pub press_depth: f64,
     /// Drag length (m).
     pub drag: f64,
-    /// Only objects whose centre is this close to a wall are nudged (m).
+    /// Objects whose centre is this close to a wall are dragged away from it (m).
     pub max_wall_distance: f64,
+    /// When none is that close to a wall: objects whose nearest estimated neighbour's centre is
+    /// this close are dragged away from it (m; 0 = never), as long as the drag ends
+    /// `max_wall_distance` from the walls.
+    pub max_neighbour_distance: f64,
 }
 
 impl Default for NudgeSettings {
@@ -625,6 +632,7 @@ impl Default for NudgeSettings {
             press_depth: 0.002,
             drag: 0.04,
             max_wall_distance: 0.06,
+            max_neighbour_distance: 0.06,
         }
     }
 }
@@ -636,6 +644,7 @@ impl NudgeSettings {
             ("press_depth", self.press_depth),
             ("drag", self.drag),
             ("max_wall_distance", self.max_wall_distance),
+            ("max_neighbour_distance", self.max_neighbour_distance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 p.push(format!("nudge.{k} must be a finite number >= 0, got {v}"));
@@ -645,12 +654,13 @@ impl NudgeSettings {
     }
 }
 
-/// Plans a nudge of the first candidate (in rank order) that lies within
-/// `max_wall_distance` of a wall: the tool straight down over the centroid of the object's
-/// model keypoints (which lie on its visible top), the fingers (if any) straddling that point
-/// across the drag, pressed `press_depth` in, then dragged `drag` away from the nearest wall.
-/// `Err(reasons)`, one per candidate, when no candidate is near a wall or no such motion plans
-/// clear of the cell.
+/// Plans a nudge: first of the candidates (in rank order) that lie within `max_wall_distance`
+/// of a wall, dragged away from the nearest wall; failing that, of the candidates whose nearest
+/// estimated neighbour lies within `max_neighbour_distance`, dragged away from that neighbour.
+/// The tool goes straight down over the centroid of the object's model keypoints (which lie on
+/// its visible top), the fingers (if any) straddling that point across the drag, pressed
+/// `press_depth` in, then dragged `drag`. `Err(reasons)`, one per candidate and pass, when no
+/// candidate qualifies or no such motion plans clear of the cell.
 pub fn plan_nudge(
     cell: &Cell,
     scene: &CellScene,
@@ -678,91 +688,162 @@ pub fn plan_nudge(
     let base_T_bin = cell.base_T_bin();
     let bin_T_base = base_T_bin.inverse();
     let [lx, ly] = cell.config.bin.inner_size;
-    let tip_z = match scene.tool_geometry {
-        crate::collision::ToolGeometry::ParallelGripper(g) => g.fingertip_z,
-        crate::collision::ToolGeometry::SuctionCup(_) => 0.0,
+    // Distance to the nearest wall and its inward normal (bin frame) of a point (base frame).
+    let nearest_wall = |p: &Vector3<f64>| -> (f64, Vector3<f64>) {
+        let p_bin = bin_T_base * nalgebra::Point3::from(*p);
+        [
+            (0.5 * lx - p_bin.x, Vector3::new(-1.0, 0.0, 0.0)),
+            (0.5 * lx + p_bin.x, Vector3::new(1.0, 0.0, 0.0)),
+            (0.5 * ly - p_bin.y, Vector3::new(0.0, -1.0, 0.0)),
+            (0.5 * ly + p_bin.y, Vector3::new(0.0, 1.0, 0.0)),
+        ]
+        .into_iter()
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap_or((f64::INFINITY, Vector3::zeros()))
     };
-    let mut seen = Vec::new();
+    let level = |d: Vector3<f64>| (d - up * d.dot(&up)).try_normalize(1e-9);
+    // One keypoint centroid per estimated object, in rank order.
+    let mut objects: Vec<(u64, Vector3<f64>)> = Vec::new();
     for c in &grasps.candidates {
-        if seen.contains(&c.object_id) {
+        if objects.iter().any(|(id, _)| *id == c.object_id) {
             continue;
         }
-        seen.push(c.object_id);
         let centroid = model
             .keypoints
             .iter()
             .map(|k| (c.base_T_object * nalgebra::Point3::from(k.position)).coords)
             .sum::<Vector3<f64>>()
             / model.keypoints.len() as f64;
-        // Nearest wall, in bin coordinates: its inward normal is the drag direction.
-        let p_bin = bin_T_base * nalgebra::Point3::from(centroid);
-        let walls = [
-            (0.5 * lx - p_bin.x, Vector3::new(-1.0, 0.0, 0.0)),
-            (0.5 * lx + p_bin.x, Vector3::new(1.0, 0.0, 0.0)),
-            (0.5 * ly - p_bin.y, Vector3::new(0.0, -1.0, 0.0)),
-            (0.5 * ly + p_bin.y, Vector3::new(0.0, 1.0, 0.0)),
-        ];
-        let Some(&(wall_distance, inward)) = walls.iter().min_by(|a, b| a.0.total_cmp(&b.0)) else {
-            continue;
-        };
+        objects.push((c.object_id, centroid));
+    }
+    if objects.is_empty() {
+        return Ok(Err(vec!["no estimated object to nudge".into()]));
+    }
+    // Pass 1: away from walls.
+    for &(id, centroid) in &objects {
+        let (wall_distance, inward) = nearest_wall(&centroid);
         if wall_distance > nudge.max_wall_distance {
             reasons.push(format!(
-                "object {}: {:.0} mm from the nearest wall (nudges within {:.0} mm)",
-                c.object_id,
+                "object {id}: {:.0} mm from the nearest wall (nudges within {:.0} mm)",
                 wall_distance * 1e3,
                 nudge.max_wall_distance * 1e3
             ));
             continue;
         }
-        let d = base_T_bin.rotation * inward;
-        let d = (d - up * d.dot(&up)).normalize();
-        let press = centroid - up * nudge.press_depth;
-        let tcp = press + up * tip_z;
-        let mut s = settings.clone();
-        s.lift_direction = Some([d.x, d.y, d.z]);
-        s.lift_distance = nudge.drag;
-        // TCP straight down, its x (the closing direction) across the drag, either way round.
-        for sign in [1.0, -1.0] {
-            let z = -up;
-            let x = up.cross(&d).normalize() * sign;
-            let y = z.cross(&x);
-            let base_T_press = crate::perception::model::frame_from_axes(&tcp, &x, &y, &z);
-            let after = AfterLift::ToView(view);
-            let plan = match plan_grasp(&cell.robot, q0, &base_T_press, &after, &s) {
-                Ok(p) if p.is_ok() => p,
-                Ok(p) => {
-                    reasons.push(format!(
-                        "object {}: {}",
-                        c.object_id,
-                        p.result.status.describe()
-                    ));
-                    continue;
-                }
-                Err(e) => {
-                    reasons.push(format!("object {}: {e}", c.object_id));
-                    continue;
-                }
-            };
-            let collision = check_motion(cell, scene, &plan.result.samples, None)?;
-            if !collision.clear {
+        let Some(d) = level(base_T_bin.rotation * inward) else {
+            continue;
+        };
+        match plan_drag(cell, scene, q0, settings, nudge, &view, id, centroid, d, "wall")? {
+            Ok(plan) => return Ok(Ok(plan)),
+            Err(mut r) => reasons.append(&mut r),
+        }
+    }
+    // Pass 2: away from the nearest neighbour, for objects locked in the pile.
+    for &(id, centroid) in &objects {
+        let Some((gap, other)) = objects
+            .iter()
+            .filter(|(o, _)| *o != id)
+            .map(|(o, p)| ((p - centroid).norm(), *o))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+        else {
+            reasons.push(format!("object {id}: no estimated neighbour to drag away from"));
+            continue;
+        };
+        if gap > nudge.max_neighbour_distance {
+            reasons.push(format!(
+                "object {id}: nearest neighbour {:.0} mm away (nudges within {:.0} mm)",
+                gap * 1e3,
+                nudge.max_neighbour_distance * 1e3
+            ));
+            continue;
+        }
+        let from = objects
+            .iter()
+            .find(|(o, _)| *o == other)
+            .map_or(centroid, |(_, p)| *p);
+        let Some(d) = level(centroid - from) else {
+            continue;
+        };
+        let end = centroid + d * nudge.drag;
+        let (end_wall, _) = nearest_wall(&end);
+        if end_wall < nudge.max_wall_distance {
+            reasons.push(format!(
+                "object {id}: dragged away from object {other} it would end {:.0} mm from a wall",
+                end_wall * 1e3
+            ));
+            continue;
+        }
+        match plan_drag(cell, scene, q0, settings, nudge, &view, id, centroid, d, "neighbour")? {
+            Ok(plan) => return Ok(Ok(plan)),
+            Err(mut r) => reasons.append(&mut r),
+        }
+    }
+    Ok(Err(reasons))
+}
+
+/// The press-and-drag motion of one object along the level unit direction `d` (base frame),
+/// either way round about the approach axis: the plan, or why neither plans clear.
+#[allow(clippy::too_many_arguments)]
+fn plan_drag(
+    cell: &Cell,
+    scene: &CellScene,
+    q0: &[f64],
+    settings: &PlanSettings,
+    nudge: &NudgeSettings,
+    view: &Pose,
+    object_id: u64,
+    centroid: Vector3<f64>,
+    d: Vector3<f64>,
+    away_from: &'static str,
+) -> Result<Result<NudgePlan, Vec<String>>, CellError> {
+    let up = cell.up_base();
+    let tip_z = match scene.tool_geometry {
+        crate::collision::ToolGeometry::ParallelGripper(g) => g.fingertip_z,
+        crate::collision::ToolGeometry::SuctionCup(_) => 0.0,
+    };
+    let mut reasons = Vec::new();
+    let press = centroid - up * nudge.press_depth;
+    let tcp = press + up * tip_z;
+    let mut s = settings.clone();
+    s.lift_direction = Some([d.x, d.y, d.z]);
+    s.lift_distance = nudge.drag;
+    // TCP straight down, its x (the closing direction) across the drag, either way round.
+    for sign in [1.0, -1.0] {
+        let z = -up;
+        let x = up.cross(&d).normalize() * sign;
+        let y = z.cross(&x);
+        let base_T_press = crate::perception::model::frame_from_axes(&tcp, &x, &y, &z);
+        let after = AfterLift::ToView(*view);
+        let plan = match plan_grasp(&cell.robot, q0, &base_T_press, &after, &s) {
+            Ok(p) if p.is_ok() => p,
+            Ok(p) => {
                 reasons.push(format!(
-                    "object {}: collision: {}",
-                    c.object_id,
-                    collision.describe()
+                    "object {object_id}: {}",
+                    p.result.status.describe()
                 ));
                 continue;
             }
-            return Ok(Ok(NudgePlan {
-                object_id: c.object_id,
-                press_point: press,
-                direction: d,
-                plan,
-                collision,
-            }));
+            Err(e) => {
+                reasons.push(format!("object {object_id}: {e}"));
+                continue;
+            }
+        };
+        let collision = check_motion(cell, scene, &plan.result.samples, None)?;
+        if !collision.clear {
+            reasons.push(format!(
+                "object {object_id}: collision: {}",
+                collision.describe()
+            ));
+            continue;
         }
-    }
-    if reasons.is_empty() {
-        reasons.push("no estimated object to nudge".into());
+        return Ok(Ok(NudgePlan {
+            object_id,
+            press_point: press,
+            direction: d,
+            away_from,
+            plan,
+            collision,
+        }));
     }
     Ok(Err(reasons))
 }
