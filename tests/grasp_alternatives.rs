@@ -515,7 +515,10 @@ fn a_bobbin_locked_in_the_pile_is_nudged_away_from_its_neighbour() {
     // Two parallel bobbins in the middle of the bin, 8 mm between their flanges.
     let objects = in_bin(
         &cell,
-        &[(-0.02, 0.0, 0.016, FRAC_PI_2), (0.02, 0.0, 0.016, FRAC_PI_2)],
+        &[
+            (-0.02, 0.0, 0.016, FRAC_PI_2),
+            (0.02, 0.0, 0.016, FRAC_PI_2),
+        ],
     );
     let grasps = grasps_seen(&cell, &objects);
     let nudge = NudgeSettings::default();

@@ -733,7 +733,13 @@ pub fn plan_nudge(
         let Some(d) = level(base_T_bin.rotation * inward) else {
             continue;
         };
-        match plan_drag(cell, scene, q0, settings, nudge, &view, id, centroid, d, "wall")? {
+        let drag = Drag {
+            object_id: id,
+            centroid,
+            direction: d,
+            away_from: "wall",
+        };
+        match plan_drag(cell, scene, q0, settings, nudge, &view, drag)? {
             Ok(plan) => return Ok(Ok(plan)),
             Err(mut r) => reasons.append(&mut r),
         }
@@ -746,7 +752,9 @@ pub fn plan_nudge(
             .map(|(o, p)| ((p - centroid).norm(), *o))
             .min_by(|a, b| a.0.total_cmp(&b.0))
         else {
-            reasons.push(format!("object {id}: no estimated neighbour to drag away from"));
+            reasons.push(format!(
+                "object {id}: no estimated neighbour to drag away from"
+            ));
             continue;
         };
         if gap > nudge.max_neighbour_distance {
@@ -773,7 +781,13 @@ pub fn plan_nudge(
             ));
             continue;
         }
-        match plan_drag(cell, scene, q0, settings, nudge, &view, id, centroid, d, "neighbour")? {
+        let drag = Drag {
+            object_id: id,
+            centroid,
+            direction: d,
+            away_from: "neighbour",
+        };
+        match plan_drag(cell, scene, q0, settings, nudge, &view, drag)? {
             Ok(plan) => return Ok(Ok(plan)),
             Err(mut r) => reasons.append(&mut r),
         }
@@ -781,9 +795,16 @@ pub fn plan_nudge(
     Ok(Err(reasons))
 }
 
-/// The press-and-drag motion of one object along the level unit direction `d` (base frame),
-/// either way round about the approach axis: the plan, or why neither plans clear.
-#[allow(clippy::too_many_arguments)]
+/// One object to drag: its keypoint centroid and the level unit drag direction (base frame).
+struct Drag {
+    object_id: u64,
+    centroid: Vector3<f64>,
+    direction: Vector3<f64>,
+    away_from: &'static str,
+}
+
+/// The press-and-drag motion of one object, either way round about the approach axis: the
+/// plan, or why neither plans clear.
 fn plan_drag(
     cell: &Cell,
     scene: &CellScene,
@@ -791,11 +812,14 @@ fn plan_drag(
     settings: &PlanSettings,
     nudge: &NudgeSettings,
     view: &Pose,
-    object_id: u64,
-    centroid: Vector3<f64>,
-    d: Vector3<f64>,
-    away_from: &'static str,
+    drag: Drag,
 ) -> Result<Result<NudgePlan, Vec<String>>, CellError> {
+    let Drag {
+        object_id,
+        centroid,
+        direction: d,
+        away_from,
+    } = drag;
     let up = cell.up_base();
     let tip_z = match scene.tool_geometry {
         crate::collision::ToolGeometry::ParallelGripper(g) => g.fingertip_z,
