@@ -719,7 +719,9 @@ pub fn plan_nudge(
     if objects.is_empty() {
         return Ok(Err(vec!["no estimated object to nudge".into()]));
     }
-    // Pass 1: away from walls.
+    // The drags worth trying, in order: away from walls first, then, for objects locked in
+    // the pile, away from the nearest neighbour.
+    let mut drags = Vec::new();
     for &(id, centroid) in &objects {
         let (wall_distance, inward) = nearest_wall(&centroid);
         if wall_distance > nudge.max_wall_distance {
@@ -728,28 +730,20 @@ pub fn plan_nudge(
                 wall_distance * 1e3,
                 nudge.max_wall_distance * 1e3
             ));
-            continue;
-        }
-        let Some(d) = level(base_T_bin.rotation * inward) else {
-            continue;
-        };
-        let drag = Drag {
-            object_id: id,
-            centroid,
-            direction: d,
-            away_from: "wall",
-        };
-        match plan_drag(cell, scene, q0, settings, nudge, &view, drag)? {
-            Ok(plan) => return Ok(Ok(plan)),
-            Err(mut r) => reasons.append(&mut r),
+        } else if let Some(d) = level(base_T_bin.rotation * inward) {
+            drags.push(Drag {
+                object_id: id,
+                centroid,
+                direction: d,
+                away_from: "wall",
+            });
         }
     }
-    // Pass 2: away from the nearest neighbour, for objects locked in the pile.
     for &(id, centroid) in &objects {
-        let Some((gap, other)) = objects
+        let Some((gap, other, from)) = objects
             .iter()
             .filter(|(o, _)| *o != id)
-            .map(|(o, p)| ((p - centroid).norm(), *o))
+            .map(|(o, p)| ((p - centroid).norm(), *o, *p))
             .min_by(|a, b| a.0.total_cmp(&b.0))
         else {
             reasons.push(format!(
@@ -765,15 +759,10 @@ pub fn plan_nudge(
             ));
             continue;
         }
-        let from = objects
-            .iter()
-            .find(|(o, _)| *o == other)
-            .map_or(centroid, |(_, p)| *p);
         let Some(d) = level(centroid - from) else {
             continue;
         };
-        let end = centroid + d * nudge.drag;
-        let (end_wall, _) = nearest_wall(&end);
+        let (end_wall, _) = nearest_wall(&(centroid + d * nudge.drag));
         if end_wall < nudge.max_wall_distance {
             reasons.push(format!(
                 "object {id}: dragged away from object {other} it would end {:.0} mm from a wall",
@@ -781,12 +770,14 @@ pub fn plan_nudge(
             ));
             continue;
         }
-        let drag = Drag {
+        drags.push(Drag {
             object_id: id,
             centroid,
             direction: d,
             away_from: "neighbour",
-        };
+        });
+    }
+    for drag in drags {
         match plan_drag(cell, scene, q0, settings, nudge, &view, drag)? {
             Ok(plan) => return Ok(Ok(plan)),
             Err(mut r) => reasons.append(&mut r),
