@@ -372,12 +372,10 @@ fn parallel_gripper_closes_on_a_bobbin_and_lifts_it() {
         let down = line_path(&model, &q_above, &above, &grasp, 1.5);
         follow(&mut world, &mut arm, &down, 1.5, 0.1);
         let (q_grasp, _) = down(1.5);
-        arm.tool
-            .as_mut()
-            .unwrap()
-            .parallel_jaw()
-            .unwrap()
-            .close(&mut world);
+        let jaw = arm.tool.as_mut().unwrap().parallel_jaw().unwrap();
+        // Open, the fingers straddle the bobbin without touching it.
+        assert_eq!(jaw.object_between_fingers(&world), None);
+        jaw.close(&mut world);
         let still = joint_path(&q_grasp, &q_grasp, 1.0);
         follow(&mut world, &mut arm, &still, 1.0, 0.0);
         let jaw = arm.tool.as_mut().unwrap().parallel_jaw().unwrap();
