@@ -112,7 +112,7 @@ fn the_approach_sweep_catches_what_the_grasp_pose_check_cannot() {
     let plan = plan_grasp(&cell.robot, &q0, &base_T_grasp, &after, &settings).unwrap();
     assert!(plan.is_ok(), "{}", plan.result.status.describe());
 
-    let clear = check_grasp_motion(&cell, &scene, &plan, &ObstacleSet::new()).unwrap();
+    let clear = check_grasp_motion(&cell, &scene, &plan, &ObstacleSet::new(), None).unwrap();
     assert!(clear.clear, "{}", clear.describe());
     assert!(clear.sweeps.iter().all(|s| !s.report.collides));
 
@@ -124,7 +124,7 @@ fn the_approach_sweep_catches_what_the_grasp_pose_check_cannot() {
         Primitive::Sphere { radius: 0.005 },
     );
     let neighbours = ObstacleSet::from_primitives(&[hanging]).unwrap();
-    let m = check_grasp_motion(&cell, &scene, &plan, &neighbours).unwrap();
+    let m = check_grasp_motion(&cell, &scene, &plan, &neighbours, None).unwrap();
     let g = m.grasp_pose.as_ref().unwrap();
     assert!(!g.collides, "the grasp pose itself is clear: {g:?}");
     assert!(!m.clear);

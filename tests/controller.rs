@@ -262,7 +262,7 @@ fn a_blocked_way_back_from_a_review_retraces_the_arc() {
     let scene = collision_scene(&base).unwrap();
     let d = depth.as_ref().map(|(img, cam)| (img, *cam));
     let pick = plan_pick(&base, &scene, &input, d, &view0, &plan).unwrap();
-    let PickMotion::Review { plan: review } = &pick.motion else {
+    let PickMotion::Review { plan: review, .. } = &pick.motion else {
         panic!("expected a re-view: {:?}", pick.tried);
     };
     let arc = &review.result.samples;
@@ -286,13 +286,13 @@ fn a_blocked_way_back_from_a_review_retraces_the_arc() {
     .unwrap();
     // A small post on the direct move (at its TCP) that the arc and the move from view 0 to
     // view 1 clear: the first such point along the direct move.
-    let with_post = |k: usize| {
+    let with_post = |(k, radius): (usize, f64)| {
         let p = base.world_T_base * base.base_T_tcp(direct.q_at(k)).unwrap().translation.vector;
         let mut config: CellConfig = base.config.clone();
         config.obstacles.push(pickcell::cell::ObstacleConfig {
             name: "post".into(),
             world_T_obstacle: Pose::from_parts(Translation3::from(p), UnitQuaternion::identity()),
-            shape: ShapeGeometry::Sphere { radius: 0.02 },
+            shape: ShapeGeometry::Sphere { radius },
             allowed_contacts: Vec::new(),
         });
         let cell = Cell::new(config).unwrap();
@@ -300,8 +300,11 @@ fn a_blocked_way_back_from_a_review_retraces_the_arc() {
         let clear = |t: &Trajectory| check_motion(&cell, &scene, t, None).unwrap().clear;
         (!clear(&direct) && clear(arc) && clear(&around)).then_some((cell, scene))
     };
-    let (cell, scene) = (0..direct.len())
-        .step_by(50)
+    // The arc ends near view 0 (the circle's radius away), so the two ways part only a little:
+    // try small posts too.
+    let (cell, scene) = [0.02, 0.01, 0.005]
+        .into_iter()
+        .flat_map(|r| (0..direct.len()).step_by(10).map(move |k| (k, r)))
         .find_map(with_post)
         .expect("a point of the direct move that blocks only it");
 

@@ -463,11 +463,18 @@ fn review_circle_keeps_the_optical_axis_on_the_centre() {
         UnitQuaternion::from_euler_angles(0.0, 0.0, 0.2),
     );
     let limits = PlanSettings::default().far;
+    // The end: the start offset turned by 0.6 rad about the vertical, moved to 0.3 m from the
+    // centre along its line of sight, looking at the centre.
+    let turned = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.6) * (cam0 - centre);
+    let cam1 = centre + turned.normalize() * 0.3;
     let arc = ReviewArc {
         centre,
         axis: Vector3::new(0.0, 0.0, 2.0),
         angle: 0.6,
-        radius: Some(0.3),
+        end: Some(Pose::from_parts(
+            Translation3::from(cam1),
+            look_at(cam1, centre, Vector3::x()),
+        )),
     };
     let path = ReviewCirclePath::new(&base_T_cam0, &tcp_T_cam, &arc, &limits, Some(1e-3)).unwrap();
     assert!(path.initial_misalignment() < 1e-9);
@@ -537,7 +544,10 @@ fn review_circle_keeps_the_optical_axis_on_the_centre() {
     };
     assert!(ReviewCirclePath::new(&base_T_cam0, &tcp_T_cam, &zero_axis, &limits, None).is_err());
     let bad_radius = ReviewArc {
-        radius: Some(-1.0),
+        end: Some(Pose::from_parts(
+            Translation3::from(centre),
+            UnitQuaternion::identity(),
+        )),
         ..arc
     };
     assert!(ReviewCirclePath::new(&base_T_cam0, &tcp_T_cam, &bad_radius, &limits, None).is_err());
@@ -558,7 +568,7 @@ fn review_circle_plans_on_the_panda() {
         centre,
         axis: Vector3::z(),
         angle: 0.5,
-        radius: None,
+        end: None,
     };
     let settings = PlanSettings::default();
     let plan = plan_review_circle(&m, &q0, &tcp_T_cam, &arc, &settings).unwrap();

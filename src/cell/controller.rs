@@ -13,7 +13,7 @@
 //! plans and an object lies near a wall, it is nudged away from it ([`plan_nudge`]).
 
 use super::pick::{plan_nudge, plan_pick, NudgeSettings, PickMotion};
-use super::scene::{check_motion, CellScene};
+use super::scene::{check_motion, check_motion_holding, held_object, CellScene, HeldObject};
 use super::{Cell, CellError};
 use crate::perception::{estimate_grasps, Capture, DepthImage, PerceptionInput, PinholeCamera};
 use crate::trajectory::{plan_joint_move, JointMoveSettings, Phase, PlanSettings, Trajectory};
@@ -425,7 +425,17 @@ impl<Io: CellIo> Run<'_, Io> {
 
     /// A checked joint move from the current reading to `goal`, executed.
     fn joint_move(&mut self, goal: &[f64], phase: Phase) -> Result<Execution, Stop> {
-        match self.checked_joint_move(goal, phase)? {
+        self.joint_move_holding(goal, phase, None)
+    }
+
+    /// [`Self::joint_move`], with the held object checked along it when there is one.
+    fn joint_move_holding(
+        &mut self,
+        goal: &[f64],
+        phase: Phase,
+        held: Option<&HeldObject>,
+    ) -> Result<Execution, Stop> {
+        match self.checked_joint_move(goal, phase, held)? {
             Some(Ok(traj)) => Ok(self.io.execute(&traj, 0..traj.len())?),
             Some(Err(collision)) => Err(Stop::Io(IoError {
                 device: "planner",
@@ -442,7 +452,7 @@ impl<Io: CellIo> Run<'_, Io> {
     /// re-view arcs, back along the arcs first.
     fn move_to_view(&mut self, view_q: &[f64]) -> Result<(), Stop> {
         let unwind = std::mem::take(&mut self.review_unwind);
-        let collision = match self.checked_joint_move(view_q, Phase::ToView)? {
+        let collision = match self.checked_joint_move(view_q, Phase::ToView, None)? {
             Some(Ok(traj)) => {
                 self.io.execute(&traj, 0..traj.len())?;
                 return Ok(());
@@ -476,6 +486,7 @@ impl<Io: CellIo> Run<'_, Io> {
         &mut self,
         goal: &[f64],
         phase: Phase,
+        held: Option<&HeldObject>,
     ) -> Result<Option<Result<Trajectory, String>>, Stop> {
         let start = self.start_q()?;
         if start.iter().zip(goal).all(|(a, b)| (a - b).abs() < 1e-4) {
@@ -494,7 +505,10 @@ impl<Io: CellIo> Run<'_, Io> {
                 message: format!("joint move ({}): {e}", phase.name()),
             })
         })?;
-        let check = check_motion(self.cell, self.scene, &traj, None)?;
+        let check = match held {
+            Some(h) => check_motion_holding(self.cell, self.scene, &traj, h)?,
+            None => check_motion(self.cell, self.scene, &traj, None)?,
+        };
         Ok(Some(if check.clear {
             Ok(traj)
         } else {
@@ -622,7 +636,7 @@ impl<Io: CellIo> Run<'_, Io> {
             let compute = t_compute.elapsed().as_secs_f64();
             self.report.compute_time += compute;
             match pick.motion {
-                PickMotion::Review { plan } => {
+                PickMotion::Review { plan, .. } => {
                     self.report.reviews += 1;
                     self.event("review", format!("re-view {}", review_attempt + 1));
                     let n = plan.result.samples.len();
@@ -727,18 +741,27 @@ impl<Io: CellIo> Run<'_, Io> {
                         max_tracking_error: 0.0,
                         unexplained_depth_points,
                     };
-                    attempt.outcome = match self.execute_pick(&plan.result.samples, &mut attempt) {
-                        Ok(o) => o,
-                        Err(Stop::Io(e)) => {
-                            attempt.end_time = self.io.time();
-                            attempt.outcome = PickOutcome::Fault {
-                                detail: e.to_string(),
-                            };
-                            self.report.attempts.push(attempt);
-                            return Err(Stop::Io(e));
-                        }
-                        Err(e) => return Err(e),
-                    };
+                    let samples = &plan.result.samples;
+                    let grasp = samples
+                        .phase
+                        .iter()
+                        .rposition(|p| *p == Phase::ApproachToGrasp)
+                        .unwrap_or(0);
+                    let held = held_object(self.cell, c, &plan.path.base_T_grasp)?
+                        .gripped_at(self.cell.world_T_base * samples.reached[grasp]);
+                    attempt.outcome =
+                        match self.execute_pick(&plan.result.samples, &held, &mut attempt) {
+                            Ok(o) => o,
+                            Err(Stop::Io(e)) => {
+                                attempt.end_time = self.io.time();
+                                attempt.outcome = PickOutcome::Fault {
+                                    detail: e.to_string(),
+                                };
+                                self.report.attempts.push(attempt);
+                                return Err(Stop::Io(e));
+                            }
+                            Err(e) => return Err(e),
+                        };
                     attempt.end_time = self.io.time();
                     if attempt.outcome != PickOutcome::Placed {
                         self.avoid(&attempt);
@@ -758,6 +781,7 @@ impl<Io: CellIo> Run<'_, Io> {
     fn execute_pick(
         &mut self,
         samples: &Trajectory,
+        held: &HeldObject,
         attempt: &mut Attempt,
     ) -> Result<PickOutcome, Stop> {
         // The plan returns to the view pose: the re-view arcs are no way back any more.
@@ -790,7 +814,7 @@ impl<Io: CellIo> Run<'_, Io> {
         }
         self.event("place", String::new());
         let place_q = self.settings.place_q.clone();
-        let e = self.joint_move(&place_q, Phase::ToPlace)?;
+        let e = self.joint_move_holding(&place_q, Phase::ToPlace, Some(held))?;
         attempt.max_tracking_error = attempt.max_tracking_error.max(e.max_tracking_error);
         if e.lost_grip {
             self.io.release()?;

@@ -21,8 +21,9 @@ pub use pick::{
     PickPlan, RejectedCandidate,
 };
 pub use scene::{
-    check_grasp_motion, check_motion, collision_scene, neighbour_shapes, tool_geometry, CellScene,
-    MotionCollision, PhaseRunCheck, SegmentSweep,
+    check_grasp_motion, check_motion, check_motion_holding, collision_scene, held_object,
+    neighbour_shapes, tool_geometry, CellScene, HeldObject, HeldSegmentCheck, MotionCollision,
+    PhaseRunCheck, SegmentSweep,
 };
 
 use crate::ik::{solve_ik, IkSettings, Workspace};
@@ -131,6 +132,10 @@ impl Cell {
             pc.planar,
             pixel_map,
             config.review,
+            crate::perception::camera::DepthRange {
+                min: config.camera.min_depth,
+                max: config.camera.max_depth,
+            },
             config.motion.approach_distance,
             up_base,
         )

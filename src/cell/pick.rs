@@ -6,8 +6,8 @@
 //! chosen (or the re-view circle). The same call serves `pickcell plan` and the simulated cell.
 
 use super::scene::{
-    check_grasp_motion, check_motion, clearance_groups, neighbour_shapes, object_primitives,
-    CellScene, GroupSets, MotionCollision,
+    check_grasp_motion, check_motion, clearance_groups, held_object, neighbour_shapes,
+    object_primitives, CellScene, GroupSets, MotionCollision,
 };
 use super::{Cell, CellError};
 use crate::collision::{
@@ -17,7 +17,7 @@ use crate::collision::{
 use crate::perception::CameraMount;
 use crate::perception::{
     estimate_grasps, Capture, DepthImage, GraspCandidate, GraspReport, PerceptionInput,
-    PinholeCamera, Symmetry,
+    PinholeCamera, ReviewRequest, Symmetry,
 };
 use crate::spatial::Pose;
 use crate::trajectory::{
@@ -120,6 +120,8 @@ pub enum PickMotion {
     },
     Review {
         plan: Box<ReviewPlan>,
+        /// Index into `grasps.review.views` of the view the arc flies to.
+        view: usize,
     },
     /// No candidate planned (or none was found); see `tried` and `grasps.rejected`.
     None,
@@ -186,6 +188,79 @@ fn other_grasps(
     (options.into_iter().map(|(_, o)| o).collect(), notes)
 }
 
+/// The re-view motion chosen, and every view that did not plan.
+struct PlannedReview {
+    motion: PickMotion,
+    tried: Vec<RejectedCandidate>,
+    collision: Option<MotionCollision>,
+}
+
+/// Plans the arc to each of perception's re-view poses in order until one tracks and is clear;
+/// the arc ends exactly at that pose (the one reported as the chosen view).
+fn plan_review(
+    cell: &Cell,
+    scene: &CellScene,
+    q0: &[f64],
+    review: &ReviewRequest,
+    settings: &PlanSettings,
+) -> Result<PlannedReview, CellError> {
+    let build = |problems: Vec<String>| CellError::Build {
+        cell: cell.config.name.clone(),
+        problems,
+    };
+    let CameraMount::EyeInHand { flange_T_cam } = cell.perception.mount else {
+        return Err(build(vec![
+            "a re-view request needs an eye-in-hand camera".into()
+        ]));
+    };
+    let tcp_T_cam = tcp_T_cam_from_flange(&cell.robot, &flange_T_cam);
+    let mut tried = Vec::new();
+    for (i, view) in review.views.iter().enumerate() {
+        let rejected = |stage: &'static str, reason: String| RejectedCandidate {
+            object_id: review.object_id,
+            grasp: format!("review_circle ({:+.1}°)", view.angle.to_degrees()),
+            variant: "review_circle",
+            stage,
+            reason,
+        };
+        let arc = ReviewArc {
+            centre: review.centre_base,
+            axis: cell.up_base(),
+            angle: view.angle,
+            end: Some(view.base_T_cam),
+        };
+        let plan = match plan_review_circle(&cell.robot, q0, &tcp_T_cam, &arc, settings) {
+            Ok(plan) => plan,
+            Err(e) => {
+                tried.push(rejected("motion", e.to_string()));
+                continue;
+            }
+        };
+        if !plan.is_ok() {
+            tried.push(rejected("motion", plan.result.status.describe()));
+            continue;
+        }
+        let check = check_motion(cell, scene, &plan.result.samples, None)?;
+        if !check.clear {
+            tried.push(rejected("collision", check.describe()));
+            continue;
+        }
+        return Ok(PlannedReview {
+            motion: PickMotion::Review {
+                plan: Box::new(plan),
+                view: i,
+            },
+            tried,
+            collision: Some(check),
+        });
+    }
+    Ok(PlannedReview {
+        motion: PickMotion::None,
+        tried,
+        collision: None,
+    })
+}
+
 /// Runs grasp estimation on one capture and plans the motion from `q0`: the re-view circle when
 /// perception asks for it, otherwise, candidate by candidate in rank order, the grasp and its
 /// alternatives (see the module docs) until one plans and is clear of collisions; the motion
@@ -215,51 +290,14 @@ pub fn plan_pick(
     };
 
     if let Some(review) = &grasps.review {
-        let CameraMount::EyeInHand { flange_T_cam } = cell.perception.mount else {
-            return Err(build(vec![
-                "a re-view request needs an eye-in-hand camera".into()
-            ]));
-        };
-        let tcp_T_cam = tcp_T_cam_from_flange(&cell.robot, &flange_T_cam);
-        let arc = ReviewArc {
-            centre: review.centre_base,
-            axis: cell.up_base(),
-            angle: review.angle,
-            radius: Some(review.radius),
-        };
-        let plan = plan_review_circle(&cell.robot, q0, &tcp_T_cam, &arc, settings)
-            .map_err(|e| build(vec![e.to_string()]))?;
-        let mut tried = Vec::new();
-        let mut collision = None;
-        let rejected = |stage: &'static str, reason: String| RejectedCandidate {
-            object_id: review.object_id,
-            grasp: "review_circle".into(),
-            variant: "review_circle",
-            stage,
-            reason,
-        };
-        let motion = if !plan.is_ok() {
-            tried.push(rejected("motion", plan.result.status.describe()));
-            PickMotion::None
-        } else {
-            let check = check_motion(cell, scene, &plan.result.samples, None)?;
-            if check.clear {
-                collision = Some(check);
-                PickMotion::Review {
-                    plan: Box::new(plan),
-                }
-            } else {
-                tried.push(rejected("collision", check.describe()));
-                PickMotion::None
-            }
-        };
+        let planned = plan_review(cell, scene, q0, review, settings)?;
         return Ok(PickPlan {
             grasps,
-            motion,
-            tried,
+            motion: planned.motion,
+            tried: planned.tried,
             alternatives: Vec::new(),
             last_failure: None,
-            collision,
+            collision: planned.collision,
         });
     }
 
@@ -294,23 +332,26 @@ pub fn plan_pick(
     // but a clear approach is better). (candidate, alternative, point count, what they were.)
     let mut deferred: Vec<(usize, usize, usize, String)> = Vec::new();
     // Plans one alternative's motion and checks it: the plan and its check, or why not.
-    let try_motion =
-        |world_T_grasp: &Pose, neighbours: &ObstacleSet| -> Result<MotionTry, CellError> {
-            let base_T_grasp = base_T_world * world_T_grasp;
-            let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
-                .map_err(|e| build(vec![e.to_string()]))?;
-            let verdict = if plan.is_ok() {
-                let check = check_grasp_motion(cell, scene, &plan, neighbours)?;
-                if check.clear {
-                    Ok(check)
-                } else {
-                    Err(("collision", format!("collision: {}", check.describe())))
-                }
+    let try_motion = |c: &GraspCandidate,
+                      world_T_grasp: &Pose,
+                      neighbours: &ObstacleSet|
+     -> Result<MotionTry, CellError> {
+        let base_T_grasp = base_T_world * world_T_grasp;
+        let plan = plan_grasp(&cell.robot, q0, &base_T_grasp, &after, settings)
+            .map_err(|e| build(vec![e.to_string()]))?;
+        let verdict = if plan.is_ok() {
+            let held = held_object(cell, c, &base_T_grasp)?;
+            let check = check_grasp_motion(cell, scene, &plan, neighbours, Some(&held))?;
+            if check.clear {
+                Ok(check)
             } else {
-                Err(("motion", plan.result.status.describe()))
-            };
-            Ok((base_T_grasp, plan, verdict))
+                Err(("collision", format!("collision: {}", check.describe())))
+            }
+        } else {
+            Err(("motion", plan.result.status.describe()))
         };
+        Ok((base_T_grasp, plan, verdict))
+    };
     let frame_of = |c: &GraspCandidate, kind: &AlternativeKind| -> String {
         match kind {
             AlternativeKind::OtherGrasp { name, .. } => name.clone(),
@@ -400,7 +441,7 @@ pub fn plan_pick(
                 continue;
             }
             entry.motion_plans += 1;
-            let (base_T_grasp, plan, verdict) = try_motion(&t.world_T_grasp, &neighbours)?;
+            let (base_T_grasp, plan, verdict) = try_motion(c, &t.world_T_grasp, &neighbours)?;
             match verdict {
                 Ok(check) => {
                     let kind = t.kind.clone();
@@ -463,7 +504,7 @@ pub fn plan_pick(
         }
         let neighbours = neighbour_shapes(cell, &grasps, c.object_id)?;
         alternatives[i].motion_plans += 1;
-        let (base_T_grasp, plan, verdict) = try_motion(&world_T_grasp, &neighbours)?;
+        let (base_T_grasp, plan, verdict) = try_motion(c, &world_T_grasp, &neighbours)?;
         match verdict {
             Ok(check) => {
                 // Planned despite the points: say so.

@@ -5,10 +5,11 @@
 use super::config::CollisionConfig;
 use super::{Cell, CellError, Gripper};
 use crate::collision::{
-    check_tool_pose_grouped, sweep_tool, Bin, CameraBody, ClearanceGroup, CollisionData,
-    CollisionError, DistanceReport, NamedPrimitive, ObstacleSet, PairReport, ParallelGripper,
-    Primitive, RobotGeometry, SelfCollisionSettings, SuctionCup, SweepReport, SweepSettings,
-    ToolGeometry, ToolShapes, TrajectoryReport,
+    check_held, check_tool_pose_grouped, sweep_tool, Bin, CameraBody, ClearanceGroup,
+    CollisionData, CollisionError, DistanceReport, HeldCheckReport, HeldCheckSettings,
+    NamedPrimitive, ObstacleSet, PairReport, ParallelGripper, Primitive, RobotGeometry,
+    SelfCollisionSettings, SuctionCup, SweepReport, SweepSettings, ToolGeometry, ToolShapes,
+    TrajectoryReport,
 };
 use crate::perception::{CameraMount, GraspReport};
 use crate::spatial::Pose;
@@ -225,6 +226,103 @@ pub fn object_primitives(
     Ok(items)
 }
 
+/// The object the tool holds after the grip: its estimated shape rigid with the TCP.
+#[derive(Debug, Clone)]
+pub struct HeldObject {
+    pub object_id: u64,
+    /// The model's primitives in the TCP frame.
+    pub shapes: ToolShapes,
+    /// The TCP at the grasp (world frame): each pair's required clearance is measured there.
+    pub world_T_tcp_grasp: Pose,
+}
+
+/// The candidate's object as gripped at `base_T_grasp` (the TCP pose of the grasp planned;
+/// [`HeldObject::gripped_at`] moves the grip to where the arm really closed).
+pub fn held_object(
+    cell: &Cell,
+    c: &crate::perception::GraspCandidate,
+    base_T_grasp: &Pose,
+) -> Result<HeldObject, CellError> {
+    let build = |e: CollisionError| CellError::Build {
+        cell: cell.config.name.clone(),
+        problems: vec![format!("held object: {e}")],
+    };
+    let world_T_tcp = cell.world_T_base * base_T_grasp;
+    let tcp_T_world = world_T_tcp.inverse();
+    let parts: Vec<NamedPrimitive> = object_primitives(cell, c)
+        .map_err(build)?
+        .into_iter()
+        .map(|p| NamedPrimitive::new(p.name, tcp_T_world * p.pose, p.primitive))
+        .collect();
+    Ok(HeldObject {
+        object_id: c.object_id,
+        shapes: ToolShapes::from_parts(&parts).map_err(build)?,
+        world_T_tcp_grasp: world_T_tcp,
+    })
+}
+
+impl HeldObject {
+    /// The same object gripped with the TCP at `world_T_tcp` (the reached grasp sample: the
+    /// clearances at the grasp are then measured where the tracked motion starts).
+    pub fn gripped_at(&self, world_T_tcp: Pose) -> HeldObject {
+        HeldObject {
+            world_T_tcp_grasp: world_T_tcp,
+            ..self.clone()
+        }
+    }
+}
+
+/// One check of the held object along part of a motion.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct HeldSegmentCheck {
+    /// The phases covered, e.g. ["lift"], ["to_view"], ["to_place"].
+    pub phases: Vec<&'static str>,
+    /// "static obstacles" or "neighbours".
+    pub against: &'static str,
+    pub report: HeldCheckReport,
+}
+
+/// Checks `held` along the samples `range` of `trajectory` against `obstacles`.
+fn check_held_samples(
+    cell: &Cell,
+    held: &HeldObject,
+    trajectory: &crate::trajectory::Trajectory,
+    range: std::ops::Range<usize>,
+    obstacles: &ObstacleSet,
+    against: &'static str,
+    margin: f64,
+) -> Result<HeldSegmentCheck, CellError> {
+    let poses: Vec<(f64, Pose)> = range
+        .clone()
+        .map(|k| (trajectory.t[k], cell.world_T_base * trajectory.reached[k]))
+        .collect();
+    let report = check_held(
+        &held.shapes,
+        &held.world_T_tcp_grasp,
+        &poses,
+        &[obstacles],
+        &HeldCheckSettings {
+            margin,
+            ..HeldCheckSettings::default()
+        },
+    )
+    .map_err(|e| CellError::Build {
+        cell: cell.config.name.clone(),
+        problems: vec![format!("held object check: {e}")],
+    })?;
+    let mut phases: Vec<&'static str> = Vec::new();
+    for p in &trajectory.phase[range] {
+        if phases.last() != Some(&p.name()) {
+            phases.push(p.name());
+        }
+    }
+    Ok(HeldSegmentCheck {
+        phases,
+        against,
+        report,
+    })
+}
+
 /// The pair families of a grasp-pose check or sweep, each with its margin: the tool against the
 /// walls and obstacles (`margin`) and the floor (`floor_contact_margin`), the camera housing
 /// against everything static (`margin`), both against the neighbours (`neighbour_margin`).
@@ -316,6 +414,8 @@ pub struct MotionCollision {
     pub sweeps: Vec<SegmentSweep>,
     /// Names of the neighbouring objects' shapes checked against.
     pub neighbours: Vec<String>,
+    /// The held object along the motion after the grip (see [`crate::collision::held`]).
+    pub held: Vec<HeldSegmentCheck>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -368,6 +468,19 @@ impl MotionCollision {
                 }
             }
         }
+        for h in &self.held {
+            if let Some(v) = &h.report.first_violation {
+                return format!(
+                    "held object at t = {:.3} s ({}): {} – {} at {:.1} mm (it must keep {:.1} mm)",
+                    v.time,
+                    h.phases.join(", "),
+                    v.pair.a,
+                    v.pair.b,
+                    v.pair.distance * 1e3,
+                    v.required * 1e3
+                );
+            }
+        }
         for r in &self.runs {
             if let Some(e) = &r.report.first_collision {
                 return format!(
@@ -404,13 +517,15 @@ pub fn check_motion(
     check_motion_with(cell, scene, trajectory, base_T_grasp, &none)
 }
 
-/// [`check_motion`] of a grasp plan, plus the neighbouring objects at the grasp pose and the
-/// approach and retreat segments swept continuously.
+/// [`check_motion`] of a grasp plan, plus the neighbouring objects at the grasp pose, the
+/// approach and retreat segments swept continuously, and the held object after the grip: along
+/// the lift against the static obstacles and the neighbours, then against the static obstacles.
 pub fn check_grasp_motion(
     cell: &Cell,
     scene: &CellScene,
     plan: &GraspPlan,
     neighbours: &ObstacleSet,
+    held: Option<&HeldObject>,
 ) -> Result<MotionCollision, CellError> {
     let build = |e: CollisionError| CellError::Build {
         cell: cell.config.name.clone(),
@@ -458,6 +573,94 @@ pub fn check_grasp_motion(
             });
         }
     }
+    if let Some(held) = held {
+        check_held_after_grip(cell, scene, &plan.result.samples, neighbours, held, &mut m)?;
+    }
+    Ok(m)
+}
+
+/// The held object from the grasp (the last approach sample) on: the lift against the static
+/// obstacles and the neighbours, the rest against the static obstacles.
+fn check_held_after_grip(
+    cell: &Cell,
+    scene: &CellScene,
+    traj: &crate::trajectory::Trajectory,
+    neighbours: &ObstacleSet,
+    held: &HeldObject,
+    m: &mut MotionCollision,
+) -> Result<(), CellError> {
+    use crate::trajectory::Phase;
+    let n = traj.len();
+    let Some(grasp) = traj
+        .phase
+        .iter()
+        .rposition(|p| *p == Phase::ApproachToGrasp)
+    else {
+        return Ok(());
+    };
+    let lift_end = (grasp..n)
+        .find(|&k| traj.phase[k] != Phase::ApproachToGrasp && traj.phase[k] != Phase::Lift)
+        .unwrap_or(n);
+    let s = &scene.settings;
+    let held = &held.gripped_at(cell.world_T_base * traj.reached[grasp]);
+    let mut checks = vec![check_held_samples(
+        cell,
+        held,
+        traj,
+        grasp..lift_end,
+        &scene.obstacles,
+        "static obstacles",
+        s.margin,
+    )?];
+    if !neighbours.is_empty() {
+        checks.push(check_held_samples(
+            cell,
+            held,
+            traj,
+            grasp..lift_end,
+            neighbours,
+            "neighbours",
+            s.neighbour_margin,
+        )?);
+    }
+    if lift_end < n {
+        // From the last lift sample, so the motion between the two runs is covered.
+        checks.push(check_held_samples(
+            cell,
+            held,
+            traj,
+            lift_end.saturating_sub(1)..n,
+            &scene.obstacles,
+            "static obstacles",
+            s.margin,
+        )?);
+    }
+    for c in checks {
+        m.clear &= !c.report.collides;
+        m.held.push(c);
+    }
+    Ok(())
+}
+
+/// [`check_motion`] of a motion made while holding `held` (the transfer to the place pose).
+pub fn check_motion_holding(
+    cell: &Cell,
+    scene: &CellScene,
+    trajectory: &crate::trajectory::Trajectory,
+    held: &HeldObject,
+) -> Result<MotionCollision, CellError> {
+    let mut m = check_motion(cell, scene, trajectory, None)?;
+    let c = check_held_samples(
+        cell,
+        held,
+        trajectory,
+        0..trajectory.len(),
+        &scene.obstacles,
+        "static obstacles",
+        scene.settings.margin,
+    )?;
+    m.clear &= !c.report.collides;
+    m.held.push(c);
     Ok(m)
 }
 
@@ -548,6 +751,7 @@ fn check_motion_with(
         grasp_pose,
         sweeps: Vec::new(),
         neighbours: neighbours.names().iter().map(|s| s.to_string()).collect(),
+        held: Vec::new(),
     };
     for r in &runs {
         match &r.report.first_collision {

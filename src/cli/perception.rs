@@ -301,10 +301,19 @@ pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
                 "max_attempts": r.max_attempts,
                 "centre_base": v3(&r.centre_base),
                 "radius": r.radius,
-                "angular_step": r.angle,
-                "base_T_cam": pose_json(&r.base_T_cam),
+                "angular_step": cell.perception.review.angular_step,
+                "angle": r.first_view().angle,
+                "base_T_cam": pose_json(&r.first_view().base_T_cam),
+                "depth": r.first_view().depth,
+                "other_views": r.views[1..].iter().map(|w| json!({
+                    "angle": w.angle, "base_T_cam": pose_json(&w.base_T_cam), "depth": w.depth,
+                })).collect::<Vec<_>>(),
+                "rejected_views": r.rejected_views.iter().map(|w| json!({
+                    "angle": w.angle, "base_T_cam": pose_json(&w.base_T_cam),
+                    "reason": w.reason, "message": w.reason.to_string(),
+                })).collect::<Vec<_>>(),
             });
-            if let Some(f) = &r.base_T_flange {
+            if let Some(f) = &r.first_view().base_T_flange {
                 let base_T_tcp = f * cell.robot.flange_T_tcp();
                 v["base_T_flange"] = pose_json(f);
                 v["base_T_tcp"] = pose_json(&base_T_tcp);

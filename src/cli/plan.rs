@@ -114,15 +114,18 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
             plan.summary(&cell.robot),
             Some(&plan.result.samples),
         ),
-        PickMotion::Review { plan } => {
+        PickMotion::Review { plan, view } => {
             let r = pick.grasps.review.as_ref();
+            let v = r.and_then(|r| r.views.get(*view));
             (
                 "review_circle",
                 json!({
                     "object_id": r.map(|r| r.object_id),
                     "reason": r.map(|r| r.reason.clone()),
                     "attempt": r.map(|r| r.attempt),
-                    "base_T_cam": r.map(|r| pose_json(&r.base_T_cam)),
+                    "view": view,
+                    "angle": v.map(|v| v.angle),
+                    "base_T_cam": v.map(|v| pose_json(&v.base_T_cam)),
                 }),
                 plan.summary(&cell.robot),
                 Some(&plan.result.samples),

@@ -12,6 +12,8 @@
 //!   advancement when the orientation changes).
 //! - [`trajectory_check`]: a whole joint trajectory by conservative advancement, plus
 //!   self-collision; also a single configuration.
+//! - [`held`]: a held object along the motions after the grip, each pair keeping
+//!   min(margin, its clearance at the grasp).
 //! - [`alternatives`]: other grasps for a colliding one, in order of cost.
 //!
 //! Conventions: every distance is in metres and signed (negative = penetration depth, as far as
@@ -27,6 +29,7 @@
 //! ([`crate::spatial::Pose`]) are converted to parry's glam types only for those calls.
 
 pub mod alternatives;
+pub mod held;
 mod narrow;
 pub mod points;
 pub mod pose_check;
@@ -40,6 +43,7 @@ pub use alternatives::{
     rank_grasp_alternatives, rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings,
     AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, TriedAlternative,
 };
+pub use held::{check_held, HeldCheckReport, HeldCheckSettings, HeldPairStart, HeldViolation};
 pub use points::{points_in_swept_tool, PointHits};
 pub use pose_check::{
     check_grasp_pose, check_tool_pose, check_tool_pose_grouped, ClearanceGroup, PoseCheckSettings,

@@ -121,6 +121,30 @@ impl PinholeCamera {
     }
 }
 
+/// The depths a camera measures, along its optical axis (m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DepthRange {
+    pub min: f64,
+    pub max: f64,
+}
+
+impl DepthRange {
+    /// Problems with the values, naming `min_key` and `max_key`.
+    pub fn problems(&self, min_key: &str, max_key: &str) -> Vec<String> {
+        let mut p = Vec::new();
+        if !(self.min.is_finite() && self.min >= 0.0) {
+            p.push(format!("{min_key}: must be >= 0, got {}", self.min));
+        }
+        if !(self.max.is_finite() && self.max > self.min) {
+            p.push(format!(
+                "{max_key}: must be finite and above {min_key} ({}), got {}",
+                self.min, self.max
+            ));
+        }
+        p
+    }
+}
+
 /// Where the camera is: on the flange (eye-in-hand) or fixed in the cell (eye-to-hand).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum CameraMount {

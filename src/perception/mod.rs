@@ -19,14 +19,14 @@ pub mod synthetic;
 pub mod triples;
 
 pub use axisymmetric::AxisymmetricSettings;
-pub use camera::{CameraMount, Intrinsics, PinholeCamera};
+pub use camera::{CameraMount, DepthRange, Intrinsics, PinholeCamera};
 pub use depth::{DepthFormat, DepthImage, DepthView, LookupSettings, PixelMap};
 pub use input::{Detection, PerceptionInput};
 pub use model::{EstimatorKind, GraspFrame, ModelKeypoint, ObjectModel, ShapePrimitive, Symmetry};
 pub use planar::{PlanarSettings, TranslationCorrection};
 pub use pose_spec::PoseSpec;
 pub use ranking::{Filters, RankOrder, Rejection};
-pub use review::{ReviewCounter, ReviewRequest, ReviewSettings};
+pub use review::{ReviewCounter, ReviewRequest, ReviewSettings, ReviewView};
 pub use triples::{TripleTable, TriplesSettings};
 
 use crate::kinematics::{base_T_flange, Data};
@@ -95,10 +95,15 @@ pub struct PerceptionSetup {
     /// Colour → depth pixel map; None = from the two cameras' intrinsics (identity when equal).
     pub pixel_map: Option<PixelMap>,
     pub review: ReviewSettings,
+    /// What the camera measures: re-view poses must see the object within it.
+    pub depth_range: DepthRange,
     /// Distance of the approach point before the grasp, along -z of the grasp frame (m).
     pub approach_distance: f64,
     /// The cell's up direction in base axes.
     pub up_base: Vector3<f64>,
+    /// Radius of the model's keypoints about their centroid (m): the extent a re-view must
+    /// keep inside the image.
+    pub object_radius: f64,
     table: Option<TripleTable>,
     object_T_axis: Option<Pose>,
 }
@@ -116,6 +121,7 @@ impl PerceptionSetup {
         planar: PlanarSettings,
         pixel_map: Option<PixelMap>,
         review: ReviewSettings,
+        depth_range: DepthRange,
         approach_distance: f64,
         up_base: Vector3<f64>,
     ) -> Result<PerceptionSetup, PerceptionError> {
@@ -126,6 +132,7 @@ impl PerceptionSetup {
         problems.extend(axisymmetric.problems("perception.axisymmetric"));
         problems.extend(planar.problems("perception.planar"));
         problems.extend(review.problems("review"));
+        problems.extend(depth_range.problems("camera.min_depth", "camera.max_depth"));
         if let Some(m) = &pixel_map {
             problems.extend(m.problems("camera.depth.rgb_to_depth"));
         }
@@ -143,6 +150,7 @@ impl PerceptionSetup {
         let table = (model.estimator == EstimatorKind::KeypointTriples)
             .then(|| triples::precompute(&model));
         let object_T_axis = model::axis_frame_in_object(&model);
+        let object_radius = keypoint_radius(&model);
         Ok(PerceptionSetup {
             model,
             mount,
@@ -153,8 +161,10 @@ impl PerceptionSetup {
             planar,
             pixel_map,
             review,
+            depth_range,
             approach_distance,
             up_base: up_base.normalize(),
+            object_radius,
             table,
             object_T_axis,
         })
@@ -174,6 +184,21 @@ impl PerceptionSetup {
                 EstimatorKind::Planar => self.planar.min_in_plane_keypoints,
             })
     }
+}
+
+/// Largest distance of a model keypoint from the keypoints' centroid (m).
+fn keypoint_radius(model: &ObjectModel) -> f64 {
+    let n = model.keypoints.len().max(1) as f64;
+    let centroid = model
+        .keypoints
+        .iter()
+        .fold(Vector3::zeros(), |a, k| a + k.position)
+        / n;
+    model
+        .keypoints
+        .iter()
+        .map(|k| (k.position - centroid).norm())
+        .fold(0.0, f64::max)
 }
 
 /// A capture: the parsed input, the flange pose at capture time and the depth image.
@@ -558,30 +583,47 @@ pub fn estimate_grasps(
                     ));
                 } else if let Some(c) = centre_cam {
                     let centre_base = (base_T_cam * Point3::from(c)).coords;
-                    let next = review::next_view_pose(
+                    let flange_T_cam = match setup.mount {
+                        CameraMount::EyeInHand { flange_T_cam } => Some(flange_T_cam),
+                        CameraMount::EyeToHand { .. } => None,
+                    };
+                    let req = review::ViewRequirements {
+                        camera: input.camera,
+                        depth: setup.depth_range,
+                        object_radius: setup.object_radius,
+                    };
+                    let (views, rejected_views) = review::view_candidates(
                         &base_T_cam,
                         &centre_base,
                         &setup.up_base,
-                        setup.review.radius,
-                        setup.review.angular_step,
+                        &setup.review,
+                        &req,
+                        flange_T_cam.as_ref(),
                     );
-                    let base_T_flange = match setup.mount {
-                        CameraMount::EyeInHand { flange_T_cam } => {
-                            Some(next * flange_T_cam.inverse())
-                        }
-                        CameraMount::EyeToHand { .. } => None,
-                    };
-                    review = Some(ReviewRequest {
-                        object_id: id,
-                        reason,
-                        attempt: input.review_attempt + 1,
-                        max_attempts: setup.review.max_attempts,
-                        centre_base,
-                        base_T_cam: next,
-                        base_T_flange,
-                        radius: setup.review.radius,
-                        angle: setup.review.angular_step,
-                    });
+                    if views.is_empty() {
+                        let why: Vec<String> = rejected_views
+                            .iter()
+                            .map(|v| format!("{:+.1}°: {}", v.angle.to_degrees(), v.reason))
+                            .collect();
+                        rejected.push(reject(
+                            "cannot_review",
+                            format!(
+                                "{reason}; no view on the re-view circle sees it ({})",
+                                why.join("; ")
+                            ),
+                        ));
+                    } else {
+                        review = Some(ReviewRequest {
+                            object_id: id,
+                            reason,
+                            attempt: input.review_attempt + 1,
+                            max_attempts: setup.review.max_attempts,
+                            centre_base,
+                            radius: setup.review.radius,
+                            views,
+                            rejected_views,
+                        });
+                    }
                 } else {
                     rejected.push(reject(
                         "cannot_review",

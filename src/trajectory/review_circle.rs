@@ -1,18 +1,23 @@
 //! The re-view circle: the camera moves on an arc around a centre point (the object's bbox
-//! centre) so that its optical axis (cam z) stays on the centre, quintic in the arc angle.
+//! centre) from its capture pose to a given view pose, its optical axis (cam z) on the centre,
+//! quintic in the arc fraction σ.
 //!
-//! With d0 = p_cam(0) − c, R_a(φ) the rotation by φ about the arc axis a, σ(t) the normalised
-//! quintic and k = r1 / r0 the ratio of end to start distance from the centre:
-//!   p_cam(σ) = c + (1 + σ (k − 1)) R_a(σ Δφ) d0
-//!   R_cam(σ) = R_a(σ Δφ) exp(σ b) R_cam(0)
-//! where exp(b) is the smallest rotation taking the start optical axis onto the direction to the
-//! centre. A camera that looks at the centre at the start (b = 0) keeps looking at it all along
-//! (rotating the camera and its offset to c together); one that looks slightly past it is turned
-//! onto it smoothly, and looks at it exactly from the end of the arc. Changing the distance
-//! moves the camera along its line of sight, which keeps the centre on the axis too.
+//! Write offsets from the centre c in the arc's cylinder: height h along the unit axis a and a
+//! horizontal part g ⟂ a. With d0 = p_cam(0) − c = h0 a + g0, the end d1 = h1 a + g1, R_a(φ) the
+//! rotation by φ about a and Δφ the arc angle:
+//!   p_cam(σ) = c + (h0 + σ (h1 − h0)) a + R_a(σ Δφ) ((1 − σ) g0 + σ R_a(−Δφ) g1)
+//! which turns about the axis while the height and the horizontal radius move linearly from the
+//! start to the end (exactly a circle of changing radius when g1 lies at Δφ from g0; a camera
+//! right above the centre, g0 = 0, moves out onto the circle while it turns). The orientation is
+//!   R_cam(σ) = L(σ) slerp(E0, E1, σ),  L(σ) = aim(R_a(σ Δφ) R_cam(0), c − p_cam(σ))
+//! where aim turns the optical axis onto the direction by the smallest rotation, and E0, E1 are
+//! what is left of the start and end orientations after L(0), L(1). A camera that looks at the
+//! centre at both ends (E0, E1 rolls about z) looks at it all along; one that looks slightly
+//! past it at the start is turned onto it smoothly.
 //!
 //! The robot tracks the TCP: base_T_tcp = base_T_cam cam_T_tcp, whose twist follows exactly
-//! (v_tcp = v_cam + ω × (p_tcp − p_cam)).
+//! (v_tcp = v_cam + ω × (p_tcp − p_cam)). The camera's angular velocity is the central difference
+//! of R_cam in σ (step [`OMEGA_STEP`]).
 
 use super::time_law::{quintic_normalised, QUINTIC_PEAK_ACCELERATION, QUINTIC_PEAK_VELOCITY};
 use super::{
@@ -30,11 +35,11 @@ pub struct ReviewArc {
     /// Axis of the arc through the centre (normalised here; must not be zero). The camera turns
     /// by `angle` about it, right-handed.
     pub axis: Vector3<f64>,
-    /// Arc angle step (rad, signed).
+    /// Arc angle (rad, signed).
     pub angle: f64,
-    /// Distance from the camera to the centre at the end of the arc (m); `None` keeps the start
-    /// distance.
-    pub radius: Option<f64>,
+    /// The camera pose the arc ends at; `None` turns the start pose about the axis by `angle`
+    /// (same height and radius), aimed at the centre.
+    pub end: Option<Pose>,
 }
 
 /// The timed arc, expressed for the TCP.
@@ -43,11 +48,16 @@ pub struct ReviewCirclePath {
     centre: Vector3<f64>,
     axis: Vector3<f64>,
     angle: f64,
-    d0: Vector3<f64>,
-    ratio: f64,
-    /// Rotation vector b of the initial re-aiming.
-    aim: Vector3<f64>,
+    h0: f64,
+    h1: f64,
+    g0: Vector3<f64>,
+    /// R_a(−Δφ) g1.
+    g1_back: Vector3<f64>,
     base_R_cam0: UnitQuaternion<f64>,
+    /// L(0)⁻¹ R_cam(0) and L(1)⁻¹ R_cam(1).
+    e0: UnitQuaternion<f64>,
+    e1: UnitQuaternion<f64>,
+    misalignment: f64,
     cam_T_tcp: Pose,
     duration: f64,
     min_duration: f64,
@@ -58,6 +68,66 @@ pub struct ReviewCirclePath {
 
 /// Samples of σ used to bound |dp/dσ| and |d²p/dσ²| of the TCP.
 const BOUND_SAMPLES: usize = 256;
+
+/// Step in σ of the central difference that gives the camera's angular velocity.
+pub const OMEGA_STEP: f64 = 1e-5;
+
+/// Largest angle between the turned start axis and the direction to the centre anywhere on
+/// the arc: beyond it, the smallest aiming rotation comes near its singularity at 180°.
+const MAX_AIM_ANGLE: f64 = 0.75 * std::f64::consts::PI;
+
+/// Turns the optical axis of `rotation` onto `dir` by the smallest rotation.
+fn aim(rotation: &UnitQuaternion<f64>, dir: &Vector3<f64>) -> Option<UnitQuaternion<f64>> {
+    UnitQuaternion::rotation_between(&(rotation * Vector3::z()), dir).map(|r| r * rotation)
+}
+
+fn check_inputs(
+    base_T_cam0: &Pose,
+    tcp_T_cam: &Pose,
+    arc: &ReviewArc,
+    tick: Option<f64>,
+) -> Result<Vector3<f64>, TrajectoryError> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    if !finite(&crate::spatial::pose_to_xyz_xyzw(base_T_cam0)) {
+        return Err(invalid("camera start pose", "is not finite"));
+    }
+    if !finite(&crate::spatial::pose_to_xyz_xyzw(tcp_T_cam)) {
+        return Err(invalid("tcp_T_cam", "is not finite"));
+    }
+    if let Some(end) = &arc.end {
+        if !finite(&crate::spatial::pose_to_xyz_xyzw(end)) {
+            return Err(invalid("review arc end pose", "is not finite"));
+        }
+    }
+    if !finite(arc.centre.as_slice()) {
+        return Err(invalid(
+            "review arc centre",
+            format!("is not finite: {:?}", arc.centre),
+        ));
+    }
+    let axis_norm = arc.axis.norm();
+    if !(axis_norm.is_finite() && axis_norm > 1e-9) {
+        return Err(invalid(
+            "review arc axis",
+            format!("must be a finite non-zero vector, got {:?}", arc.axis),
+        ));
+    }
+    if !arc.angle.is_finite() {
+        return Err(invalid(
+            "review arc angle",
+            format!("must be finite, got {}", arc.angle),
+        ));
+    }
+    if let Some(t) = tick {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(invalid(
+                "tick",
+                format!("must be a positive finite period, got {t}"),
+            ));
+        }
+    }
+    Ok(arc.axis / axis_norm)
+}
 
 impl ReviewCirclePath {
     /// The arc from the camera pose `base_T_cam0`, for a camera mounted at `tcp_T_cam`, timed by
@@ -70,59 +140,19 @@ impl ReviewCirclePath {
         tick: Option<f64>,
     ) -> Result<ReviewCirclePath, TrajectoryError> {
         limits.validate("review limits")?;
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !finite(&crate::spatial::pose_to_xyz_xyzw(base_T_cam0)) {
-            return Err(invalid("camera start pose", "is not finite"));
-        }
-        if !finite(&crate::spatial::pose_to_xyz_xyzw(tcp_T_cam)) {
-            return Err(invalid("tcp_T_cam", "is not finite"));
-        }
-        if !finite(arc.centre.as_slice()) {
-            return Err(invalid(
-                "review arc centre",
-                format!("is not finite: {:?}", arc.centre),
-            ));
-        }
-        let axis_norm = arc.axis.norm();
-        if !(axis_norm.is_finite() && axis_norm > 1e-9) {
-            return Err(invalid(
-                "review arc axis",
-                format!("must be a finite non-zero vector, got {:?}", arc.axis),
-            ));
-        }
-        if !arc.angle.is_finite() {
-            return Err(invalid(
-                "review arc angle",
-                format!("must be finite, got {}", arc.angle),
-            ));
-        }
-        if let Some(t) = tick {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(invalid(
-                    "tick",
-                    format!("must be a positive finite period, got {t}"),
-                ));
-            }
-        }
-        let axis = arc.axis / axis_norm;
+        let axis = check_inputs(base_T_cam0, tcp_T_cam, arc, tick)?;
         let d0 = base_T_cam0.translation.vector - arc.centre;
-        let r0 = d0.norm();
-        if r0 < 1e-6 {
+        if d0.norm() < 1e-6 {
             return Err(invalid(
                 "review arc centre",
-                format!("coincides with the camera position (distance {r0:e} m)"),
-            ));
-        }
-        let r1 = arc.radius.unwrap_or(r0);
-        if !(r1.is_finite() && r1 > 0.0) {
-            return Err(invalid(
-                "review arc radius",
-                format!("must be a positive finite distance, got {r1}"),
+                format!(
+                    "coincides with the camera position (distance {:e} m)",
+                    d0.norm()
+                ),
             ));
         }
         let z0 = base_T_cam0.rotation * Vector3::z();
-        let to_centre = -d0 / r0;
-        let misalignment = z0.angle(&to_centre);
+        let misalignment = z0.angle(&-d0);
         if misalignment >= std::f64::consts::FRAC_PI_2 {
             return Err(invalid(
                 "review arc centre",
@@ -132,17 +162,31 @@ impl ReviewCirclePath {
                 ),
             ));
         }
-        let aim = UnitQuaternion::rotation_between(&z0, &to_centre)
-            .map(|q| q.scaled_axis())
-            .unwrap_or_else(Vector3::zeros);
+        let turn = |phi: f64| UnitQuaternion::from_scaled_axis(axis * phi);
+        let split = |d: Vector3<f64>| (d.dot(&axis), d - axis * d.dot(&axis));
+        let (h0, g0) = split(d0);
+        let (h1, g1) = match &arc.end {
+            Some(end) => split(end.translation.vector - arc.centre),
+            None => (h0, turn(arc.angle) * g0),
+        };
+        if (axis * h1 + g1).norm() < 1e-6 {
+            return Err(invalid(
+                "review arc end pose",
+                "coincides with the centre".to_string(),
+            ));
+        }
         let mut path = ReviewCirclePath {
             centre: arc.centre,
             axis,
             angle: arc.angle,
-            d0,
-            ratio: r1 / r0,
-            aim,
+            h0,
+            h1,
+            g0,
+            g1_back: turn(-arc.angle) * g1,
             base_R_cam0: base_T_cam0.rotation,
+            e0: UnitQuaternion::identity(),
+            e1: UnitQuaternion::identity(),
+            misalignment,
             cam_T_tcp: tcp_T_cam.inverse(),
             duration: 0.0,
             min_duration: 0.0,
@@ -150,7 +194,14 @@ impl ReviewCirclePath {
             phases: Vec::new(),
             limits: *limits,
         };
-        path.min_duration = path.shortest_duration();
+        let l0 = path.look_at(0.0)?;
+        let l1 = path.look_at(1.0)?;
+        path.e0 = l0.inverse() * base_T_cam0.rotation;
+        path.e1 = match &arc.end {
+            Some(end) => l1.inverse() * end.rotation,
+            None => UnitQuaternion::identity(),
+        };
+        path.min_duration = path.shortest_duration()?;
         path.duration = path.min_duration;
         path.retime();
         Ok(path)
@@ -158,27 +209,69 @@ impl ReviewCirclePath {
 
     /// Angle (rad) between the start optical axis and the direction to the centre.
     pub fn initial_misalignment(&self) -> f64 {
-        self.aim.norm()
+        self.misalignment
     }
 
+    /// Distance from the camera to the centre at the start (m).
     pub fn start_radius(&self) -> f64 {
-        self.d0.norm()
+        (self.axis * self.h0 + self.g0).norm()
     }
 
+    /// Distance from the camera to the centre at the end (m).
     pub fn end_radius(&self) -> f64 {
-        self.d0.norm() * self.ratio
+        (self.offset(1.0)).norm()
+    }
+
+    fn turn(&self, s: f64) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_scaled_axis(self.axis * (s * self.angle))
+    }
+
+    /// p_cam(σ) − c.
+    #[inline]
+    fn offset(&self, s: f64) -> Vector3<f64> {
+        let g = self.g0 * (1.0 - s) + self.g1_back * s;
+        self.axis * (self.h0 + s * (self.h1 - self.h0)) + self.turn(s) * g
+    }
+
+    /// L(σ): the turned start orientation aimed at the centre.
+    fn look_at(&self, s: f64) -> Result<UnitQuaternion<f64>, TrajectoryError> {
+        let turned = self.turn(s) * self.base_R_cam0;
+        let dir = -self.offset(s);
+        let angle = (turned * Vector3::z()).angle(&dir);
+        match aim(&turned, &dir) {
+            Some(l) if angle <= MAX_AIM_ANGLE => Ok(l),
+            _ => Err(invalid(
+                "review arc end pose",
+                format!(
+                    "needs the camera turned {:.1} deg from its start direction at σ = {s:.3}, more than the arc allows ({:.0} deg)",
+                    angle.to_degrees(),
+                    MAX_AIM_ANGLE.to_degrees()
+                ),
+            )),
+        }
+    }
+
+    fn rotation_at(&self, s: f64) -> UnitQuaternion<f64> {
+        let turned = self.turn(s) * self.base_R_cam0;
+        let l = aim(&turned, &-self.offset(s)).unwrap_or(turned);
+        let e = self.e0.try_slerp(&self.e1, s, 1e-12).unwrap_or(self.e1);
+        l * e
     }
 
     /// Camera pose, dp_cam/dσ and ω/σ̇ at path fraction σ.
     #[inline]
     fn camera_at(&self, s: f64) -> (Pose, Vector3<f64>, Vector3<f64>) {
-        let r_a = UnitQuaternion::from_scaled_axis(self.axis * (s * self.angle));
-        let rd = r_a * self.d0;
-        let rho = 1.0 + s * (self.ratio - 1.0);
-        let p = self.centre + rd * rho;
-        let dp = rd * (self.ratio - 1.0) + self.axis.cross(&rd) * (rho * self.angle);
-        let rot = r_a * UnitQuaternion::from_scaled_axis(self.aim * s) * self.base_R_cam0;
-        let w = self.axis * self.angle + r_a * self.aim;
+        let r = self.turn(s);
+        let g = self.g0 * (1.0 - s) + self.g1_back * s;
+        let rg = r * g;
+        let p = self.centre + self.axis * (self.h0 + s * (self.h1 - self.h0)) + rg;
+        let dp = self.axis * (self.h1 - self.h0)
+            + self.axis.cross(&rg) * self.angle
+            + r * (self.g1_back - self.g0);
+        let rot = self.rotation_at(s);
+        let h = OMEGA_STEP;
+        let w =
+            (self.rotation_at(s + h) * self.rotation_at(s - h).inverse()).scaled_axis() / (2.0 * h);
         (Pose::from_parts(Translation3::from(p), rot), dp, w)
     }
 
@@ -208,36 +301,36 @@ impl ReviewCirclePath {
 
     /// With p̈ = p'' σ̇² + p' σ̈, σ̇ <= 15/(8T) and |σ̈| <= 10/(√3 T²):
     /// T >= 15 max|p'| / (8 v) and T² >= ((15/8)² max|p''| + 10/√3 max|p'|) / a, and the same for
-    /// the rotation, where |dω/dσ| = |Δφ| |a × b| exactly. The maxima over σ are sampled (with a
-    /// 1 % margin for what falls between samples).
-    fn shortest_duration(&self) -> f64 {
+    /// the rotation. The maxima over σ are sampled (with a 1 % margin for what falls between
+    /// samples); every sample's aiming is checked on the way.
+    fn shortest_duration(&self) -> Result<f64, TrajectoryError> {
         let h = 1.0 / BOUND_SAMPLES as f64;
-        let mut m1 = 0.0f64;
-        let mut m2 = 0.0f64;
-        let mut w1 = 0.0f64;
-        let mut prev: Option<Vector3<f64>> = None;
+        let (mut m1, mut m2, mut w1, mut w2) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let mut prev: Option<(Vector3<f64>, Vector3<f64>)> = None;
         for i in 0..=BOUND_SAMPLES {
-            let (_, dp, w) = self.tcp_at(i as f64 * h);
+            let s = i as f64 * h;
+            self.look_at(s)?;
+            let (_, dp, w) = self.tcp_at(s);
             m1 = m1.max(dp.norm());
             w1 = w1.max(w.norm());
-            if let Some(p) = prev {
+            if let Some((p, q)) = prev {
                 m2 = m2.max((dp - p).norm() / h);
+                w2 = w2.max((w - q).norm() / h);
             }
-            prev = Some(dp);
+            prev = Some((dp, w));
         }
-        let (m1, m2, w1) = (m1 * 1.01, m2 * 1.01, w1 * 1.01);
-        let w2 = self.angle.abs() * self.axis.cross(&self.aim).norm();
+        let (m1, m2, w1, w2) = (m1 * 1.01, m2 * 1.01, w1 * 1.01, w2 * 1.01);
         let lim = &self.limits;
         let pv = QUINTIC_PEAK_VELOCITY;
         let pa = QUINTIC_PEAK_ACCELERATION;
-        [
+        Ok([
             pv * m1 / lim.linear_velocity,
             ((pv * pv * m2 + pa * m1) / lim.linear_acceleration).sqrt(),
             pv * w1 / lim.angular_velocity,
             ((pv * pv * w2 + pa * w1) / lim.angular_acceleration).sqrt(),
         ]
         .into_iter()
-        .fold(0.0, f64::max)
+        .fold(0.0, f64::max))
     }
 
     fn retime(&mut self) {

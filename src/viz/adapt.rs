@@ -275,7 +275,7 @@ pub fn plot_motion(pick: &PickPlan) -> Option<PlotMotion<'_>> {
             label: format!("{} ({variant})", name(*candidate)),
             failed: false,
         }),
-        PickMotion::Review { plan } => Some(PlotMotion::Review { plan }),
+        PickMotion::Review { plan, .. } => Some(PlotMotion::Review { plan }),
         PickMotion::None => pick.last_failure.as_ref().map(|plan| {
             // The flipped variant shares the candidate's position.
             let p = plan.path.base_T_grasp.translation.vector;
