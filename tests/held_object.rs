@@ -1,6 +1,6 @@
 #![allow(non_snake_case)]
 //! The held object is checked, rigid with the TCP, along every motion after the grip: each
-//! (object part, obstacle) pair keeps min(margin, its clearance at the grasp).
+//! (object part, obstacle) pair keeps the margin, or, when it lay closer, does not touch.
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use pickcell::cell::{
@@ -88,8 +88,8 @@ fn a_held_object_that_moves_into_a_wall_collides_and_one_that_moves_away_does_no
 
 #[test]
 fn a_held_object_that_lay_against_a_wall_may_slide_along_it_but_not_press_into_it() {
-    // 1 mm from the wall at the grasp: below the margin, so that pair may come 1 mm closer
-    // (the contact allowance), to touching, but no further.
+    // 1 mm from the wall at the grasp: below the margin, so that pair may come closer, up to
+    // touching, but no further.
     let held = rod(0.1);
     let w = wall(0.101);
     let settings = HeldCheckSettings::default();
@@ -119,6 +119,39 @@ fn leaning_grasp(cell: &Cell) -> Pose {
         * cell.world_T_base.rotation;
     g.rotation = lean * g.rotation;
     g
+}
+
+#[test]
+fn an_object_whose_estimate_overlaps_the_floor_may_lift_off_but_not_press_in() {
+    // The rod's estimate sinks 2 mm into a floor whose top is z = 0.
+    let held = ToolShapes::from_parts(&[NamedPrimitive::new(
+        "object_7.shape0",
+        at(0.0, 0.0, 0.0),
+        Primitive::Sphere { radius: 0.01 },
+    )])
+    .unwrap();
+    let floor = ObstacleSet::from_primitives(&[NamedPrimitive::new(
+        "floor",
+        at(0.0, 0.0, -0.058),
+        Primitive::Box {
+            size: [1.0, 1.0, 0.1],
+        },
+    )])
+    .unwrap();
+    let settings = HeldCheckSettings::default();
+    let grasp = at(0.0, 0.0, 0.0);
+    let lift = line(Vector3::zeros(), Vector3::new(0.0, 0.0, 0.1), 100);
+    assert!(
+        !check_held(&held, &grasp, &lift, &[&floor], &settings)
+            .unwrap()
+            .collides
+    );
+    let press = line(Vector3::zeros(), Vector3::new(0.0, 0.0, -0.0015), 100);
+    let r = check_held(&held, &grasp, &press, &[&floor], &settings).unwrap();
+    assert!(r.collides, "{r:?}");
+    assert!(
+        (r.started_in_contact[0].required - (-0.002 - settings.contact_allowance)).abs() < 1e-9
+    );
 }
 
 #[test]

@@ -197,3 +197,51 @@ fn when_the_first_review_view_collides_the_next_one_on_the_circle_is_flown() {
     let target = pick.grasps.review.as_ref().unwrap().views[*view].base_T_cam;
     assert!((end.translation.vector - target.translation.vector).norm() < 1e-3);
 }
+
+/// The Panda example scene (tests/perception.rs generates the committed capture from it), seen
+/// again from where the re-view arc ends: the object the re-view was for is in the image, with
+/// enough keypoints for its estimator.
+#[test]
+fn after_the_review_arc_the_camera_sees_the_object_again() {
+    use pickcell::perception::synthetic::SyntheticSettings;
+    let cell = Cell::resolve("panda_auto_parts").unwrap();
+    let scene = collision_scene(&cell).unwrap();
+    let input = few_keypoints("panda_auto_parts");
+    let depth = input
+        .load_depth(Path::new("tests/data/perception"))
+        .unwrap();
+    let d = depth.as_ref().map(|(img, cam)| (img, *cam));
+    let q0 = cell.view_configurations[0].clone();
+    let settings = plan_settings(&cell).unwrap();
+    let pick = plan_pick(&cell, &scene, &input, d, &q0, &settings).unwrap();
+    let PickMotion::Review { plan, .. } = &pick.motion else {
+        panic!("expected a re-view: {:?}", pick.tried);
+    };
+    let review = pick.grasps.review.as_ref().unwrap();
+    let s = &plan.result.samples;
+    let q_end = s.q_at(s.len() - 1);
+    let objects = cell.random_bin_objects(5, 0.3, 2025);
+    let synth = SyntheticSettings {
+        seed: 2025,
+        ..SyntheticSettings::default()
+    };
+    let before = cell.synthetic_capture(&q0, &objects, &synth).unwrap();
+    let after = cell.synthetic_capture(q_end, &objects, &synth).unwrap();
+    let visible = |cap: &pickcell::perception::synthetic::SyntheticCapture| {
+        cap.input
+            .objects
+            .iter()
+            .find(|o| o.id == Some(review.object_id))
+            .map(|o| o.visible_count())
+    };
+    assert!(
+        visible(&before).is_some(),
+        "the object is in the capture view"
+    );
+    let needed = cell.perception.min_visible_keypoints() as usize;
+    let n = visible(&after).expect("the re-view sees the object");
+    assert!(
+        n >= needed,
+        "{n} visible keypoints after the re-view, {needed} needed"
+    );
+}

@@ -2,12 +2,14 @@
 //! the view pose, transfer to the place pose).
 //!
 //! The object starts where it lay: against the floor, maybe against a wall or a neighbour, and
-//! its estimated shape may even overlap them by the estimation error. So each (object part,
-//! obstacle) pair must keep `min(margin, clearance at the grasp − contact_allowance)` along the
-//! motion: a pair that started clear keeps the full margin; one that lay against the obstacle may
-//! come at most `contact_allowance` closer than it lay (the drag of a lift not quite parallel to
-//! a wall), never press further in. A flange that swings into a wall during the lift, or a bobbin
-//! dragged through its neighbour, collides.
+//! its estimated shape may even overlap them by the estimation error. So what each (object part,
+//! obstacle) pair must keep along the motion depends on its clearance d0 at the grasp:
+//! - d0 ≥ margin: the margin, as for the tool;
+//! - 0 ≤ d0 < margin (it lay near the obstacle): it may come closer, but not touch (0);
+//! - d0 < 0 (the estimates overlap): it may not press in further than d0 − `contact_allowance`.
+//!
+//! A flange that swings into a wall during the lift, or a bobbin dragged through its neighbour,
+//! collides; a bobbin lifted off the floor, or along the wall it lay against, does not.
 //!
 //! The check walks the poses in order and measures every pair at a pose whenever any point of
 //! the object may have moved by the smallest slack (distance minus required clearance) left at
@@ -30,7 +32,7 @@ pub struct HeldCheckSettings {
     pub margin: f64,
     /// Largest motion of the object between two measured poses when every pair has slack (m).
     pub resolution: f64,
-    /// How much closer than it lay at the grasp a pair may come (m).
+    /// How much deeper a pair whose estimates overlap at the grasp may press (m).
     pub contact_allowance: f64,
 }
 
@@ -51,7 +53,7 @@ pub struct HeldPairStart {
     pub obstacle: String,
     /// Signed distance at the grasp pose (m).
     pub at_grasp: f64,
-    /// min(margin, at_grasp − contact_allowance) (m).
+    /// What it must keep (m; see the module docs).
     pub required: f64,
 }
 
@@ -79,6 +81,17 @@ pub struct HeldCheckReport {
     /// Poses given and poses measured.
     pub poses: usize,
     pub measured: usize,
+}
+
+/// What a pair at clearance `d0` at the grasp must keep (see the module docs).
+pub fn required_clearance(d0: f64, settings: &HeldCheckSettings) -> f64 {
+    if d0 >= settings.margin {
+        settings.margin
+    } else if d0 >= 0.0 {
+        0.0
+    } else {
+        d0 - settings.contact_allowance
+    }
 }
 
 /// Checks the held object `held` (parts in the TCP frame) along `world_T_tcp` poses, each with
@@ -109,7 +122,7 @@ pub fn check_held(
     for (pi, p) in parts.iter().enumerate() {
         for (oi, o) in obs.iter().enumerate() {
             let d = exact_distance_static(&grasp, p, o)?;
-            let r = settings.margin.min(d - settings.contact_allowance);
+            let r = required_clearance(d, settings);
             required[pi * obs.len() + oi] = r;
             if r < settings.margin {
                 started_in_contact.push(HeldPairStart {

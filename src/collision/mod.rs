@@ -12,8 +12,8 @@
 //!   advancement when the orientation changes).
 //! - [`trajectory_check`]: a whole joint trajectory by conservative advancement, plus
 //!   self-collision; also a single configuration.
-//! - [`held`]: a held object along the motions after the grip, each pair keeping
-//!   min(margin, its clearance at the grasp).
+//! - [`held`]: a held object along the motions after the grip, each pair keeping the margin,
+//!   or, if it lay closer, not touching (not pressing in when the estimates overlap).
 //! - [`alternatives`]: other grasps for a colliding one, in order of cost.
 //!
 //! Conventions: every distance is in metres and signed (negative = penetration depth, as far as
@@ -43,7 +43,10 @@ pub use alternatives::{
     rank_grasp_alternatives, rank_grasp_alternatives_grouped, AlternativeKind, AlternativeSettings,
     AlternativesReport, ApproachLimit, GraspOption, GraspSymmetry, TriedAlternative,
 };
-pub use held::{check_held, HeldCheckReport, HeldCheckSettings, HeldPairStart, HeldViolation};
+pub use held::{
+    check_held, required_clearance, HeldCheckReport, HeldCheckSettings, HeldPairStart,
+    HeldViolation,
+};
 pub use points::{points_in_swept_tool, PointHits};
 pub use pose_check::{
     check_grasp_pose, check_tool_pose, check_tool_pose_grouped, ClearanceGroup, PoseCheckSettings,
