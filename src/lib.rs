@@ -10,6 +10,7 @@ pub mod cell;
 pub mod cli;
 pub mod collision;
 pub mod ik;
+pub mod json_text;
 pub mod kinematics;
 pub mod model;
 pub mod perception;

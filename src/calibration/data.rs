@@ -50,48 +50,7 @@ impl Dataset {
     }
 }
 
-/// Replaces the non-JSON tokens `NaN`, `Infinity` and `-Infinity` outside strings by a
-/// marker string, so the parser accepts them and the walk reports them with their path.
-fn mark_non_finite_tokens(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    let mut in_string = false;
-    let mut escaped = false;
-    let mut rest = text;
-    while let Some(c) = rest.chars().next() {
-        if in_string {
-            out.push(c);
-            if escaped {
-                escaped = false;
-            } else if c == '\\' {
-                escaped = true;
-            } else if c == '"' {
-                in_string = false;
-            }
-            rest = &rest[c.len_utf8()..];
-            continue;
-        }
-        if c == '"' {
-            in_string = true;
-        }
-        let mut matched = false;
-        for token in ["-Infinity", "Infinity", "NaN"] {
-            if rest.starts_with(token) {
-                // JSON strings cannot hold a raw NUL, so it is written escaped.
-                out.push_str(&format!("\"\\u0000non-finite:{token}\""));
-                rest = &rest[token.len()..];
-                matched = true;
-                break;
-            }
-        }
-        if !matched {
-            out.push(c);
-            rest = &rest[c.len_utf8()..];
-        }
-    }
-    out
-}
-
-const NON_FINITE_MARK: &str = "\u{0}non-finite:";
+use crate::json_text::{mark_non_finite_tokens, NON_FINITE_MARK};
 
 fn describe(v: &Value) -> String {
     match v {
@@ -172,7 +131,7 @@ pub fn parse_dataset(text: &str) -> Result<Dataset, CalibrationError> {
             message,
         }])
     };
-    let value: Value = serde_json::from_str(&mark_non_finite_tokens(text))
+    let value: Value = serde_json::from_str(&mark_non_finite_tokens(text).0)
         .map_err(|e| fail("(file)", format!("not valid JSON: {e}")))?;
     let Some(obj) = value.as_object() else {
         return Err(fail(
@@ -291,7 +250,8 @@ mod tests {
 
     #[test]
     fn non_json_tokens_are_marked_only_outside_strings() {
-        let t = mark_non_finite_tokens(r#"{"a": [NaN, -Infinity, 1], "b": "NaN \" Infinity"}"#);
+        let (t, _) =
+            mark_non_finite_tokens(r#"{"a": [NaN, -Infinity, 1], "b": "NaN \" Infinity"}"#);
         let v: Value = serde_json::from_str(&t).unwrap();
         assert_eq!(describe(&v["a"][0]), "NaN is not a finite number");
         assert_eq!(describe(&v["a"][1]), "-Infinity is not a finite number");

@@ -242,7 +242,7 @@ impl PerceptionInput {
     /// Parses JSON. Non-standard `NaN` / `Infinity` literals (as Python writes them) are reported
     /// with the path of every field that holds one.
     pub fn from_json_str(text: &str) -> Result<PerceptionInput, PerceptionError> {
-        let (patched, found) = mark_non_finite_literals(text);
+        let (patched, found) = crate::json_text::mark_non_finite_tokens(text);
         if found {
             let value: serde_json::Value =
                 serde_json::from_str(&patched).map_err(|e| PerceptionError::Input {
@@ -301,82 +301,19 @@ fn resolve(base_dir: &Path, p: &str) -> PathBuf {
     }
 }
 
-const MARKER: &str = "__pickcell_non_finite_literal__:";
-
-/// Replaces bare `NaN`, `Infinity` and `-Infinity` tokens outside strings by marker strings.
-fn mark_non_finite_literals(text: &str) -> (String, bool) {
-    let bytes = text.as_bytes();
-    let mut out = String::with_capacity(text.len());
-    let mut i = 0;
-    let mut in_string = false;
-    let mut found = false;
-    while i < bytes.len() {
-        let c = bytes[i];
-        if in_string {
-            if c == b'\\' && i + 1 < bytes.len() {
-                out.push_str(&text[i..i + 2]);
-                i += 2;
-                continue;
-            }
-            if c == b'"' {
-                in_string = false;
-            }
-            let ch_len = utf8_len(c);
-            out.push_str(&text[i..i + ch_len]);
-            i += ch_len;
-            continue;
-        }
-        if c == b'"' {
-            in_string = true;
-            out.push('"');
-            i += 1;
-            continue;
-        }
-        let rest = &text[i..];
-        let mut matched = None;
-        for tok in ["-Infinity", "Infinity", "NaN"] {
-            if rest.starts_with(tok) {
-                matched = Some(tok);
-                break;
-            }
-        }
-        if let Some(tok) = matched {
-            out.push('"');
-            out.push_str(MARKER);
-            out.push_str(tok);
-            out.push('"');
-            i += tok.len();
-            found = true;
-            continue;
-        }
-        let ch_len = utf8_len(c);
-        out.push_str(&text[i..i + ch_len]);
-        i += ch_len;
-    }
-    (out, found)
-}
-
-fn utf8_len(first: u8) -> usize {
-    match first {
-        0x00..=0x7f => 1,
-        0xc0..=0xdf => 2,
-        0xe0..=0xef => 3,
-        _ => 4,
-    }
-}
-
 fn find_markers(v: &serde_json::Value, path: String, out: &mut Vec<String>) {
     match v {
-        serde_json::Value::String(s) if s.starts_with(MARKER) => {
-            let tok = &s[MARKER.len()..];
-            let at = if path.is_empty() {
-                "(top level)".to_string()
-            } else {
-                path
-            };
-            out.push(format!(
-                "{at}: {tok} is not a valid value (numbers must be finite)"
-            ));
+        serde_json::Value::String(s) => {
+            if let Some(tok) = crate::json_text::marked_token(s) {
+                let at = if path.is_empty() {
+                    "(top level)".to_string()
+                } else {
+                    path
+                };
+                out.push(format!(
+                    "{at}: {tok} is not a valid value (numbers must be finite)"
+                ));
+            }
         }
         serde_json::Value::Array(a) => {
             for (i, x) in a.iter().enumerate() {
