@@ -23,3 +23,41 @@ fn a_backslash_before_a_multibyte_character_is_refused_not_a_panic() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+fn fk_on(urdf: &str, name: &str) -> (Option<i32>, String) {
+    let dir = std::env::temp_dir().join("pickcell_hostile_urdf");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, urdf).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_pickcell"))
+        .args(["fk", "--robot"])
+        .arg(&path)
+        .args(["--base", "base_link", "--tip", "tool0", "--q", "0"])
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+/// 100 000 nested elements overflowed the XML parser's stack (SIGSEGV); an entity bomb would
+/// expand without bound. Both are refused with exit 2, naming the problem.
+#[test]
+fn a_deeply_nested_or_entity_laden_urdf_is_refused_with_exit_2() {
+    let n = 100_000;
+    let deep = format!(
+        "<robot name=\"r\">{}{}</robot>",
+        "<a>".repeat(n),
+        "</a>".repeat(n)
+    );
+    let (code, stderr) = fk_on(&deep, "deep.urdf");
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("nest deeper"), "{stderr}");
+    let bomb = r#"<?xml version="1.0"?>
+<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;">]>
+<robot name="&lol2;"><link name="base_link"/></robot>"#;
+    let (code, stderr) = fk_on(bomb, "bomb.urdf");
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("document type declaration"), "{stderr}");
+}

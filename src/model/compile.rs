@@ -13,11 +13,83 @@ pub(super) fn compile_urdf_str(
     base: &str,
     tip: &str,
 ) -> Result<RobotModel, ModelError> {
-    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Xml {
+    let xml_error = |message: String| ModelError::Xml {
         origin: origin.map(Path::to_path_buf),
-        message: e.to_string(),
-    })?;
+        message,
+    };
+    check_xml_shape(text).map_err(xml_error)?;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| xml_error(e.to_string()))?;
     compile_robot(robot, base, tip)
+}
+
+/// Largest URDF text read (bytes): far above any real robot description.
+pub const MAX_URDF_BYTES: usize = 64 << 20;
+/// Deepest element nesting accepted: a URDF needs 5 levels (robot/link/collision/geometry/box).
+pub const MAX_URDF_DEPTH: usize = 64;
+
+/// Refuses what the XML parser would choke on before it runs: text over [`MAX_URDF_BYTES`],
+/// nesting deeper than [`MAX_URDF_DEPTH`] (the recursive parser overflows the stack) and
+/// document type declarations (entity expansion bombs; URDF uses none).
+fn check_xml_shape(text: &str) -> Result<(), String> {
+    if text.len() > MAX_URDF_BYTES {
+        return Err(format!(
+            "{} bytes, more than the {MAX_URDF_BYTES} a URDF may have",
+            text.len()
+        ));
+    }
+    let b = text.as_bytes();
+    let (mut i, mut depth) = (0usize, 0usize);
+    let skip_to = |from: usize, end: &str| {
+        text[from..]
+            .find(end)
+            .map_or(b.len(), |k| from + k + end.len())
+    };
+    while i < b.len() {
+        if b[i] != b'<' {
+            i += 1;
+            continue;
+        }
+        let rest = &text[i..];
+        if rest.starts_with("<!--") {
+            i = skip_to(i, "-->");
+        } else if rest.starts_with("<![CDATA[") {
+            i = skip_to(i, "]]>");
+        } else if rest.starts_with("<!") {
+            return Err(
+                "a document type declaration (<!DOCTYPE / <!ENTITY) is not accepted in a URDF"
+                    .into(),
+            );
+        } else if rest.starts_with("<?") {
+            i = skip_to(i, "?>");
+        } else if rest.starts_with("</") {
+            depth = depth.saturating_sub(1);
+            i = skip_to(i, ">");
+        } else {
+            // An opening tag: find its end outside quoted attribute values.
+            let mut j = i + 1;
+            let mut quote = None;
+            while j < b.len() {
+                match (quote, b[j]) {
+                    (None, b'"' | b'\'') => quote = Some(b[j]),
+                    (Some(q), c) if c == q => quote = None,
+                    (None, b'>') => break,
+                    _ => {}
+                }
+                j += 1;
+            }
+            let self_closing = j > i + 1 && j < b.len() && b[j - 1] == b'/';
+            if !self_closing {
+                depth += 1;
+                if depth > MAX_URDF_DEPTH {
+                    return Err(format!(
+                        "elements nest deeper than {MAX_URDF_DEPTH} levels (at byte {i})"
+                    ));
+                }
+            }
+            i = j + 1;
+        }
+    }
+    Ok(())
 }
 
 fn finite(

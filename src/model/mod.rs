@@ -308,10 +308,22 @@ impl RobotModel {
 
     /// Load a chain from a URDF file.
     pub fn from_urdf_file(path: &Path, base: &str, tip: &str) -> Result<RobotModel, ModelError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        let io = |source| ModelError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        // Refuse a huge file before reading it into memory.
+        let size = std::fs::metadata(path).map_err(io)?.len();
+        if size > compile::MAX_URDF_BYTES as u64 {
+            return Err(ModelError::Xml {
+                origin: Some(path.to_path_buf()),
+                message: format!(
+                    "{size} bytes, more than the {} a URDF may have",
+                    compile::MAX_URDF_BYTES
+                ),
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(io)?;
         compile::compile_urdf_str(&text, Some(path), base, tip)
     }
 
