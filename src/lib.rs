@@ -9,6 +9,7 @@ pub mod calibration;
 pub mod cell;
 pub mod cli;
 pub mod collision;
+pub mod files;
 pub mod ik;
 pub mod json_text;
 pub mod kinematics;

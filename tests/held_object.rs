@@ -1,6 +1,6 @@
 #![allow(non_snake_case)]
 //! The held object is checked, rigid with the TCP, along every motion after the grip: each
-//! (object part, obstacle) pair keeps the margin, or, when it lay closer, does not touch.
+//! (object part, obstacle) pair keeps min(margin, its clearance at the grasp − 1 mm).
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use pickcell::cell::{
@@ -88,8 +88,8 @@ fn a_held_object_that_moves_into_a_wall_collides_and_one_that_moves_away_does_no
 
 #[test]
 fn a_held_object_that_lay_against_a_wall_may_slide_along_it_but_not_press_into_it() {
-    // 1 mm from the wall at the grasp: below the margin, so that pair may come closer, up to
-    // touching, but no further.
+    // 1 mm from the wall at the grasp: below the margin, so that pair may come 1 mm closer (the
+    // contact allowance), to touching, but no further.
     let held = rod(0.1);
     let w = wall(0.101);
     let settings = HeldCheckSettings::default();

@@ -61,3 +61,74 @@ fn a_deeply_nested_or_entity_laden_urdf_is_refused_with_exit_2() {
     assert_eq!(code, Some(2), "{stderr}");
     assert!(stderr.contains("document type declaration"), "{stderr}");
 }
+
+fn plan_into(out: &std::path::Path, perception: &str) -> (Option<i32>, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_pickcell"))
+        .args([
+            "plan",
+            "--cell",
+            "aubo_i3_bobbins",
+            "--no-plots",
+            "--perception",
+            perception,
+            "--out",
+        ])
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
+}
+
+/// An earlier plan's trajectory.csv must not be left beside a new plan.json, and an --out that
+/// cannot be a directory is refused before any work, naming --out.
+#[test]
+fn a_new_plan_replaces_every_file_of_an_older_one_and_a_bad_out_is_refused_first() {
+    let out = std::env::temp_dir().join("pickcell_hostile_plan_out");
+    let _ = std::fs::remove_dir_all(&out);
+    let (code, e) = plan_into(&out, "tests/data/perception/aubo_i3_bobbins.json");
+    assert_eq!(code, Some(0), "{e}");
+    assert!(out.join("trajectory.csv").exists());
+    // A perception file the planner refuses: nothing of the older plan may remain.
+    let bad = out.join("bad.json");
+    std::fs::write(&bad, "{\"camera\": 1}").unwrap();
+    let (code, e) = plan_into(&out, bad.to_str().unwrap());
+    assert_eq!(code, Some(2), "{e}");
+    // Refused before the old files are touched: they still belong together.
+    assert!(out.join("plan.json").exists() && out.join("trajectory.csv").exists());
+    // A plan that plans nothing (every object's keypoints dropped) leaves no trajectory.
+    let none = out.join("none.json");
+    let text = std::fs::read_to_string("tests/data/perception/aubo_i3_bobbins.json").unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["objects"] = serde_json::json!([]);
+    if let Some(d) = v.get_mut("depth") {
+        d["path"] = serde_json::json!(std::fs::canonicalize(
+            "tests/data/perception/aubo_i3_bobbins_depth.png"
+        )
+        .unwrap());
+    }
+    std::fs::write(&none, v.to_string()).unwrap();
+    let (code, e) = plan_into(&out, none.to_str().unwrap());
+    assert_eq!(code, Some(1), "{e}");
+    assert!(out.join("plan.json").exists());
+    assert!(
+        !out.join("trajectory.csv").exists(),
+        "a stale trajectory.csv was left"
+    );
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp-")), "{names:?}");
+    // --out through a regular file.
+    let file = out.join("plan.json");
+    let (code, e) = plan_into(
+        &file.join("sub"),
+        "tests/data/perception/aubo_i3_bobbins.json",
+    );
+    assert_eq!(code, Some(2), "{e}");
+    assert!(e.contains("--out"), "{e}");
+}

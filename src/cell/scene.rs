@@ -471,12 +471,13 @@ impl MotionCollision {
         for h in &self.held {
             if let Some(v) = &h.report.first_violation {
                 return format!(
-                    "held object at t = {:.3} s ({}): {} – {} at {:.1} mm (it must keep {:.1} mm)",
+                    "held object at t = {:.3} s ({}): {} – {} at {:.1} mm (it lay {:.1} mm away at the grasp and must keep {:.1} mm)",
                     v.time,
                     h.phases.join(", "),
                     v.pair.a,
                     v.pair.b,
                     v.pair.distance * 1e3,
+                    v.at_grasp * 1e3,
                     v.required * 1e3
                 );
             }
@@ -580,7 +581,7 @@ pub fn check_grasp_motion(
 }
 
 /// The held object from the grasp (the last approach sample) on: the lift against the static
-/// obstacles and the neighbours, the rest against the static obstacles.
+/// obstacles (margin) and the neighbours (contact only), the rest against the static obstacles.
 fn check_held_after_grip(
     cell: &Cell,
     scene: &CellScene,
@@ -620,7 +621,9 @@ fn check_held_after_grip(
             grasp..lift_end,
             neighbours,
             "neighbours",
-            s.neighbour_margin,
+            // The object leaves the pile it lay in: what counts is dragging a neighbour along
+            // (contact), not the gap the fingers needed on the way in.
+            0.0,
         )?);
     }
     if lift_end < n {

@@ -5,6 +5,7 @@ mod args;
 mod calibrate;
 mod check_motion;
 mod kin;
+mod output;
 mod perception;
 mod plan;
 mod sim;

@@ -1,11 +1,12 @@
 //! `pickcell plan`: grasp estimation, motion planning and tracking in one go.
 
 use super::args::parse_floats;
+use super::output::{prepare_dir, remove_old, write_atomic};
 use super::perception::{candidate_json, load_cell, load_perception, pose_json};
 use super::{emit, CliError, Outcome};
 use crate::cell::{collision_scene, plan_pick, plan_settings, Cell, PickMotion, PickPlan};
 use crate::perception::{DepthImage, PerceptionInput, PinholeCamera};
-use crate::trajectory::write_trajectory_csv_file;
+use crate::trajectory::write_trajectory_csv;
 use crate::viz::{
     plan_plots, replay_scene, write_replay_rrd, CaptureInput, VizError, PLAN_PLOT_FILES,
 };
@@ -48,6 +49,12 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
     }
     let cell = load_cell(&a.cell)?;
     let (input, depth) = load_perception(&cell, &a.perception)?;
+    // Before any work: the directory is usable, and no file of an older plan is left to pass
+    // for this one's (plan.json, written last, marks a complete run).
+    prepare_dir(&a.out, "--out")?;
+    let mut old_files = vec!["plan.json", "trajectory.csv"];
+    old_files.extend(PLAN_PLOT_FILES.iter().copied());
+    remove_old(&a.out, &old_files)?;
     let q0 = match &a.q0 {
         Some(text) => {
             let q = parse_floats("--q0", text)?;
@@ -85,10 +92,6 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         &settings,
     )
     .map_err(|e| CliError::BadInput(e.to_string()))?;
-    std::fs::create_dir_all(&a.out).map_err(|source| CliError::Io {
-        path: a.out.display().to_string(),
-        source,
-    })?;
 
     let rejected =
         serde_json::to_value(&pick.grasps.rejected).map_err(|e| CliError::Output(e.to_string()))?;
@@ -139,9 +142,8 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
                     "message": "no candidate to plan for", "tried": pick.tried,
                     "rejected": rejected, "q0": q0,
                 });
-                write_json(&a.out.join("plan.json"), &doc)?;
-                remove_stale_plots(&a.out, &[])?;
                 let rrd = write_replay(a, &cell, &pick, &input, depth.as_ref(), &q0)?;
+                write_json(&a.out.join("plan.json"), &doc)?;
                 emit(
                     &json!({"status": "nothing_to_grasp", "out": a.out, "plots": [], "rrd": rrd}),
                 )?;
@@ -165,16 +167,10 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         "rejected": rejected,
         "warnings": pick.grasps.warnings,
     });
-    write_json(&a.out.join("plan.json"), &doc)?;
-    let csv = a.out.join("trajectory.csv");
     if let Some(t) = trajectory {
-        write_trajectory_csv_file(&csv, t).map_err(|e| CliError::Output(e.to_string()))?;
-    } else if csv.exists() {
-        // A stale trajectory from an earlier run must not pass for this plan's.
-        std::fs::remove_file(&csv).map_err(|source| CliError::Io {
-            path: csv.display().to_string(),
-            source,
-        })?;
+        let mut csv = Vec::new();
+        write_trajectory_csv(&mut csv, t).map_err(|e| CliError::Output(e.to_string()))?;
+        write_atomic(&a.out.join("trajectory.csv"), &csv)?;
     }
     let plots = if a.no_plots {
         Vec::new()
@@ -186,8 +182,8 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
             None => Vec::new(),
         }
     };
-    remove_stale_plots(&a.out, &plots)?;
     let rrd = write_replay(a, &cell, &pick, &input, depth.as_ref(), &q0)?;
+    write_json(&a.out.join("plan.json"), &doc)?;
     let ok = pick.ok();
     emit(&json!({
         "status": if ok { "ok" } else { "failed" },
@@ -211,20 +207,6 @@ pub fn plan(a: &PlanArgs) -> Result<Outcome, CliError> {
         a.out.display()
     );
     Ok(if ok { Outcome::Ok } else { Outcome::Failed })
-}
-
-/// Plot files of an earlier run that this run did not write must not pass for its own.
-fn remove_stale_plots(dir: &Path, written: &[PathBuf]) -> Result<(), CliError> {
-    for name in PLAN_PLOT_FILES {
-        let p = dir.join(name);
-        if !written.contains(&p) && p.exists() {
-            std::fs::remove_file(&p).map_err(|source| CliError::Io {
-                path: p.display().to_string(),
-                source,
-            })?;
-        }
-    }
-    Ok(())
 }
 
 /// The replay, when `--rrd` asks for it; returns the path written.
@@ -254,10 +236,7 @@ fn write_replay(
 
 fn write_json(path: &std::path::Path, v: &Value) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(v).map_err(|e| CliError::Output(e.to_string()))?;
-    std::fs::write(path, text + "\n").map_err(|source| CliError::Io {
-        path: path.display().to_string(),
-        source,
-    })
+    write_atomic(path, (text + "\n").as_bytes())
 }
 
 /// plan.json's `collision`: the chosen motion's check (`clear`, `min_distance`, `closest`, the

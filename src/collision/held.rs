@@ -2,14 +2,13 @@
 //! the view pose, transfer to the place pose).
 //!
 //! The object starts where it lay: against the floor, maybe against a wall or a neighbour, and
-//! its estimated shape may even overlap them by the estimation error. So what each (object part,
-//! obstacle) pair must keep along the motion depends on its clearance d0 at the grasp:
-//! - d0 ≥ margin: the margin, as for the tool;
-//! - 0 ≤ d0 < margin (it lay near the obstacle): it may come closer, but not touch (0);
-//! - d0 < 0 (the estimates overlap): it may not press in further than d0 − `contact_allowance`.
-//!
-//! A flange that swings into a wall during the lift, or a bobbin dragged through its neighbour,
-//! collides; a bobbin lifted off the floor, or along the wall it lay against, does not.
+//! its estimated shape may even overlap them by the estimation error. So each (object part,
+//! obstacle) pair must keep `min(margin, d0 − contact_allowance)` along the motion, d0 being its
+//! clearance at the grasp: a pair that started well clear keeps the full margin; one that lay
+//! near or against the obstacle may come at most `contact_allowance` closer than it lay (the
+//! drift of a lift that is not quite parallel to a wall or a neighbour), never further. A flange
+//! that swings into a wall during the lift, or a bobbin dragged into its neighbour, collides; a
+//! bobbin lifted off the floor, or along the wall it lay against, does not.
 //!
 //! The check walks the poses in order and measures every pair at a pose whenever any point of
 //! the object may have moved by the smallest slack (distance minus required clearance) left at
@@ -28,11 +27,12 @@ use crate::spatial::Pose;
 /// Settings of [`check_held`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct HeldCheckSettings {
-    /// Clearance a pair that started clear must keep (m).
+    /// Clearance a pair that started clear must keep (m); 0 = only contact counts.
     pub margin: f64,
     /// Largest motion of the object between two measured poses when every pair has slack (m).
     pub resolution: f64,
-    /// How much deeper a pair whose estimates overlap at the grasp may press (m).
+    /// How much closer than it lay at the grasp a pair may come, where that is within the
+    /// margin (m).
     pub contact_allowance: f64,
 }
 
@@ -64,6 +64,8 @@ pub struct HeldViolation {
     pub index: usize,
     pub time: f64,
     pub pair: PairReport,
+    /// The pair's clearance at the grasp and what it had to keep (m).
+    pub at_grasp: f64,
     pub required: f64,
 }
 
@@ -83,15 +85,9 @@ pub struct HeldCheckReport {
     pub measured: usize,
 }
 
-/// What a pair at clearance `d0` at the grasp must keep (see the module docs).
+/// What a pair at clearance `d0` at the grasp must keep: min(margin, d0 − contact_allowance).
 pub fn required_clearance(d0: f64, settings: &HeldCheckSettings) -> f64 {
-    if d0 >= settings.margin {
-        settings.margin
-    } else if d0 >= 0.0 {
-        0.0
-    } else {
-        d0 - settings.contact_allowance
-    }
+    settings.margin.min(d0 - settings.contact_allowance)
 }
 
 /// Checks the held object `held` (parts in the TCP frame) along `world_T_tcp` poses, each with
@@ -105,7 +101,12 @@ pub fn check_held(
     settings: &HeldCheckSettings,
 ) -> Result<HeldCheckReport, CollisionError> {
     let mut problems = Vec::new();
-    super::check_margin(&mut problems, "held margin", settings.margin);
+    if !(settings.margin.is_finite() && settings.margin >= 0.0) {
+        problems.push(format!(
+            "held margin must be finite and >= 0 (got {})",
+            settings.margin
+        ));
+    }
     super::check_margin(&mut problems, "held resolution", settings.resolution);
     super::check_margin(
         &mut problems,
@@ -118,12 +119,14 @@ pub fn check_held(
     let reach = held.reach();
     let grasp = Rt::from_pose(world_T_tcp_grasp);
     let mut required = vec![0.0; parts.len() * obs.len()];
+    let mut at_grasp = vec![0.0; parts.len() * obs.len()];
     let mut started_in_contact = Vec::new();
     for (pi, p) in parts.iter().enumerate() {
         for (oi, o) in obs.iter().enumerate() {
             let d = exact_distance_static(&grasp, p, o)?;
             let r = required_clearance(d, settings);
             required[pi * obs.len() + oi] = r;
+            at_grasp[pi * obs.len() + oi] = d;
             if r < settings.margin {
                 started_in_contact.push(HeldPairStart {
                     part: p.name.clone(),
@@ -177,6 +180,7 @@ pub fn check_held(
                         index,
                         time: *time,
                         pair: static_pair_report(&w, p, o)?,
+                        at_grasp: at_grasp[pi * obs.len() + oi],
                         required: need,
                     });
                 }

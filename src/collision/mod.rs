@@ -12,8 +12,8 @@
 //!   advancement when the orientation changes).
 //! - [`trajectory_check`]: a whole joint trajectory by conservative advancement, plus
 //!   self-collision; also a single configuration.
-//! - [`held`]: a held object along the motions after the grip, each pair keeping the margin,
-//!   or, if it lay closer, not touching (not pressing in when the estimates overlap).
+//! - [`held`]: a held object along the motions after the grip, each pair keeping
+//!   min(margin, its clearance at the grasp − 1 mm).
 //! - [`alternatives`]: other grasps for a colliding one, in order of cost.
 //!
 //! Conventions: every distance is in metres and signed (negative = penetration depth, as far as

@@ -88,7 +88,7 @@ pub struct PhaseMark {
 }
 
 pub(crate) fn write_svg(path: &Path, svg: &str) -> Result<(), VizError> {
-    std::fs::write(path, svg).map_err(|source| VizError::Io {
+    crate::files::write_atomic(path, svg.as_bytes()).map_err(|source| VizError::Io {
         path: path.display().to_string(),
         source,
     })
