@@ -660,8 +660,17 @@ impl SimArm {
             if link.after_joint.is_none() {
                 continue;
             }
-            let p = to_rapier(&(self.world_T_base * base_T_link_at(&self.model, &self.data, li)));
+            let mut p =
+                to_rapier(&(self.world_T_base * base_T_link_at(&self.model, &self.data, li)));
             let rb = &mut world.physics.bodies[self.link_bodies[li]];
+            // q and −q are the same rotation, but rapier derives the body's velocity from
+            // next · current⁻¹ by the angle 2·atan2(|v|, w): across a sign flip of the FK
+            // quaternion that is a turn of nearly 2π in one step, and whatever is jointed to
+            // the link (a sealed suction cup's object) is flung at tens of m/s. Keep the
+            // quaternion on the current one's side.
+            if rb.position().rotation.dot(p.rotation) < 0.0 {
+                p.rotation = -p.rotation;
+            }
             if teleport {
                 rb.set_position(p, true);
             }
