@@ -4,6 +4,7 @@
 //! about the state machine's decisions.
 
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use pickcell::cell::controller::EventKind;
 use pickcell::cell::{check_motion, plan_pick, CellConfig, PickMotion};
 use pickcell::cell::{
     collision_scene, plan_settings, run_controller, Cell, CellIo, ControllerSettings, Execution,
@@ -177,7 +178,7 @@ fn an_avoided_object_is_retried_when_nothing_else_is_in_view() {
     assert!(report
         .events
         .iter()
-        .any(|e| e.state == "select" && e.detail.contains("retrying")));
+        .any(|e| matches!(e.kind, EventKind::RetryAvoided { .. })));
 }
 
 #[test]
@@ -225,7 +226,7 @@ fn an_empty_view_moves_on_to_the_next_view_pose() {
     let empty = report
         .events
         .iter()
-        .filter(|e| e.state == "perceive" && e.detail == "nothing detected")
+        .filter(|e| e.kind == EventKind::NothingDetected)
         .count();
     assert!(
         empty
@@ -316,7 +317,7 @@ fn a_blocked_way_back_from_a_review_retraces_the_arc() {
         report
             .events
             .iter()
-            .any(|e| e.state == "view" && e.detail.contains("back along 1 re-view arc(s)")),
+            .any(|e| matches!(e.kind, EventKind::ViewUnwind { arcs: 1, .. })),
         "{:?}",
         report.events
     );

@@ -191,7 +191,7 @@ pub enum StopReason {
     BinEmpty,
     /// Objects were seen but none could be grasped (or all are skipped after failed retries).
     NoFeasibleGrasp {
-        detail: String,
+        detail: Infeasible,
     },
     AttemptBudget,
     TimeBudget,
@@ -203,6 +203,20 @@ pub enum StopReason {
     Fault {
         detail: String,
     },
+}
+
+impl StopReason {
+    /// The JSON tag (`"reason"`) of this stop.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            StopReason::BinEmpty => "bin_empty",
+            StopReason::NoFeasibleGrasp { .. } => "no_feasible_grasp",
+            StopReason::AttemptBudget => "attempt_budget",
+            StopReason::TimeBudget => "time_budget",
+            StopReason::PerceptionFailing { .. } => "perception_failing",
+            StopReason::Fault { .. } => "fault",
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -251,12 +265,118 @@ pub struct Attempt {
     pub unexplained_depth_points: usize,
 }
 
+/// Why nothing could be grasped from a view.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Infeasible {
+    /// Every detected object lies where a grasp failed before.
+    AllAvoided { avoided: usize },
+    /// Grasp options were planned and none passed: how many, and the first few distinct
+    /// reasons (at most 4).
+    OptionsTried {
+        tried: usize,
+        reasons: Vec<TriedReason>,
+    },
+    /// Perception offered no candidate: the first few rejections (at most 3).
+    NoCandidate {
+        rejected: Vec<crate::perception::Rejection>,
+    },
+}
+
+/// One grasp option that did not plan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TriedReason {
+    pub grasp: String,
+    pub reason: String,
+}
+
 /// A state change, for the episode log.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Event {
+    /// Cell time (s).
     pub time: f64,
-    pub state: &'static str,
-    pub detail: String,
+    #[serde(flatten)]
+    pub kind: EventKind,
+}
+
+/// What happened, with its data in named fields (JSON: `"event"` names the variant).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum EventKind {
+    /// Moving to a view pose.
+    View,
+    /// The direct move to the view pose would collide: back along the re-view arcs first.
+    ViewUnwind {
+        collision: String,
+        arcs: usize,
+    },
+    Perceive {
+        review_attempt: u32,
+    },
+    PerceptionFailed {
+        error: String,
+    },
+    NothingDetected,
+    /// The perception layer rejected the input.
+    PerceptionRejected {
+        reason: String,
+    },
+    /// Only avoided objects were left to try (`besides_none`: nothing else was detected; else
+    /// nothing else planned): their avoidance ends now.
+    RetryAvoided {
+        avoided: usize,
+        besides_none: bool,
+    },
+    /// Every detected object is avoided.
+    AllAvoided {
+        avoided: usize,
+    },
+    /// The planner rejected the perception input.
+    PlanRejectedInput {
+        error: String,
+    },
+    /// Flying a re-view arc.
+    Review {
+        review_attempt: u32,
+    },
+    /// The re-view cannot be flown: planning without it.
+    ReviewInfeasible {
+        reason: String,
+    },
+    NothingFeasible {
+        why: Infeasible,
+    },
+    /// Streaming the approach to the grasp.
+    Approach {
+        samples: usize,
+    },
+    Close,
+    /// Lifting; the gripper sensor after closing.
+    Lift {
+        gripper: GripSensor,
+    },
+    Place,
+    /// An attempt ended.
+    Pick {
+        attempt: u32,
+        outcome: PickOutcome,
+    },
+    /// No nudge planned.
+    NoNudge {
+        reasons: Vec<String>,
+    },
+    /// Pressing on an object and dragging it `drag` (m) along `direction` (base frame) away
+    /// from a wall or a neighbour.
+    Nudge {
+        object_id: u64,
+        drag: f64,
+        direction: [f64; 3],
+        away_from: &'static str,
+    },
+    /// The run ended.
+    Done {
+        stop: StopReason,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -354,7 +474,7 @@ pub fn run_controller<Io: CellIo>(
         },
         Err(Stop::Cell(e)) => return Err(ControllerError::Cell(e)),
     };
-    run.event("done", format!("{stop:?}"));
+    run.event(EventKind::Done { stop: stop.clone() });
     run.report.stop = stop;
     Ok(run.report)
 }
@@ -384,13 +504,9 @@ enum Next {
 }
 
 impl<Io: CellIo> Run<'_, Io> {
-    fn event(&mut self, state: &'static str, detail: String) {
+    fn event(&mut self, kind: EventKind) {
         let time = self.io.time();
-        self.report.events.push(Event {
-            time,
-            state,
-            detail,
-        });
+        self.report.events.push(Event { time, kind });
     }
 
     /// The view pose `index` (modulo the cell's view poses).
@@ -456,13 +572,10 @@ impl<Io: CellIo> Run<'_, Io> {
                 message: format!("the joint move (to_view) would collide: {collision}"),
             }));
         }
-        self.event(
-            "view",
-            format!(
-                "the direct move would collide ({collision}); back along {} re-view arc(s)",
-                unwind.len()
-            ),
-        );
+        self.event(EventKind::ViewUnwind {
+            collision: collision.clone(),
+            arcs: unwind.len(),
+        });
         for arc in unwind.iter().rev() {
             self.io.execute(arc, 0..arc.len())?;
         }
@@ -524,21 +637,23 @@ impl<Io: CellIo> Run<'_, Io> {
             }
             let review_attempt = match next {
                 Next::View => {
-                    self.event("view", String::new());
+                    self.event(EventKind::View);
                     let view_q = self.view_q(view_index)?;
                     self.move_to_view(&view_q)?;
                     0
                 }
                 Next::PerceiveHere(k) => k,
             };
-            self.event("perceive", format!("review attempt {review_attempt}"));
+            self.event(EventKind::Perceive { review_attempt });
             let t_compute = Instant::now();
             let perception = match self.io.perceive(review_attempt) {
                 Ok(p) => p,
                 Err(e) => {
                     self.report.perception_failures += 1;
                     perception_failures += 1;
-                    self.event("perceive", format!("failed: {e}"));
+                    self.event(EventKind::PerceptionFailed {
+                        error: e.to_string(),
+                    });
                     if perception_failures >= self.settings.perception_failures_to_stop {
                         return Ok(StopReason::PerceptionFailing {
                             detail: e.to_string(),
@@ -550,7 +665,7 @@ impl<Io: CellIo> Run<'_, Io> {
             };
             if perception.input.objects.is_empty() {
                 empty_views += 1;
-                self.event("perceive", "nothing detected".into());
+                self.event(EventKind::NothingDetected);
                 self.report.compute_time += t_compute.elapsed().as_secs_f64();
                 view_index += 1;
                 if empty_views >= empty_to_stop {
@@ -568,7 +683,9 @@ impl<Io: CellIo> Run<'_, Io> {
                     // Garbage the perception layer rejects counts as a perception failure.
                     self.report.perception_failures += 1;
                     perception_failures += 1;
-                    self.event("perceive", format!("rejected: {reason}"));
+                    self.event(EventKind::PerceptionRejected {
+                        reason: reason.clone(),
+                    });
                     self.report.compute_time += t_compute.elapsed().as_secs_f64();
                     if perception_failures >= self.settings.perception_failures_to_stop {
                         return Ok(StopReason::PerceptionFailing { detail: reason });
@@ -582,16 +699,15 @@ impl<Io: CellIo> Run<'_, Io> {
                 if self.expire_temporary_avoids(attempt_index) {
                     // Avoidance is a preference: with nothing else in view, retry now rather
                     // than wait for attempts that cannot happen.
-                    self.event(
-                        "select",
-                        format!("only avoided objects in view ({skipped}); retrying them"),
-                    );
+                    self.event(EventKind::RetryAvoided {
+                        avoided: skipped,
+                        besides_none: true,
+                    });
                     next = Next::PerceiveHere(review_attempt);
                     continue;
                 }
-                let detail =
-                    format!("all {skipped} detected objects are avoided after failed grasps");
-                self.event("select", detail.clone());
+                let detail = Infeasible::AllAvoided { avoided: skipped };
+                self.event(EventKind::AllAvoided { avoided: skipped });
                 infeasible_views += 1;
                 self.report.infeasible_views += 1;
                 view_index += 1;
@@ -607,7 +723,9 @@ impl<Io: CellIo> Run<'_, Io> {
                 Err(e) => {
                     self.report.perception_failures += 1;
                     perception_failures += 1;
-                    self.event("plan", format!("rejected input: {e}"));
+                    self.event(EventKind::PlanRejectedInput {
+                        error: e.to_string(),
+                    });
                     self.report.compute_time += t_compute.elapsed().as_secs_f64();
                     if perception_failures >= self.settings.perception_failures_to_stop {
                         return Ok(StopReason::PerceptionFailing {
@@ -624,7 +742,9 @@ impl<Io: CellIo> Run<'_, Io> {
             match pick.motion {
                 PickMotion::Review { plan } => {
                     self.report.reviews += 1;
-                    self.event("review", format!("re-view {}", review_attempt + 1));
+                    self.event(EventKind::Review {
+                        review_attempt: review_attempt + 1,
+                    });
                     let n = plan.result.samples.len();
                     self.io.execute(&plan.result.samples, 0..n)?;
                     self.review_unwind
@@ -638,28 +758,22 @@ impl<Io: CellIo> Run<'_, Io> {
                     // The re-view itself cannot be flown: perceive here again as if the re-views
                     // were spent, so perception falls back to the objects it can grasp now.
                     let max = self.cell.perception.review.max_attempts;
-                    self.event(
-                        "review",
-                        format!(
-                            "re-view not feasible ({}); continuing without it",
-                            pick.tried
-                                .last()
-                                .map_or(String::new(), |t| t.reason.clone())
-                        ),
-                    );
+                    self.event(EventKind::ReviewInfeasible {
+                        reason: pick
+                            .tried
+                            .last()
+                            .map_or(String::new(), |t| t.reason.clone()),
+                    });
                     next = Next::PerceiveHere(max);
                 }
                 PickMotion::None => {
                     // In order: retry what is only avoided for a while, else nudge an object
                     // off a wall, else count the view as infeasible.
                     if skipped > 0 && self.expire_temporary_avoids(attempt_index) {
-                        self.event(
-                            "select",
-                            format!(
-                                "nothing feasible besides {skipped} avoided object(s); \
-                                 retrying them"
-                            ),
-                        );
+                        self.event(EventKind::RetryAvoided {
+                            avoided: skipped,
+                            besides_none: false,
+                        });
                         next = Next::PerceiveHere(review_attempt);
                         continue;
                     }
@@ -675,27 +789,28 @@ impl<Io: CellIo> Run<'_, Io> {
                     view_index += 1;
                     let detail = match pick.tried.last() {
                         Some(_) => {
-                            let mut reasons: Vec<String> = Vec::new();
+                            let mut reasons: Vec<TriedReason> = Vec::new();
                             for t in &pick.tried {
-                                let r = format!("{}: {}", t.grasp, t.reason);
+                                let r = TriedReason {
+                                    grasp: t.grasp.clone(),
+                                    reason: t.reason.clone(),
+                                };
                                 if !reasons.contains(&r) && reasons.len() < 4 {
                                     reasons.push(r);
                                 }
                             }
-                            format!("{} options tried: {}", pick.tried.len(), reasons.join("; "))
+                            Infeasible::OptionsTried {
+                                tried: pick.tried.len(),
+                                reasons,
+                            }
                         }
-                        None => format!(
-                            "no candidate: {}",
-                            pick.grasps
-                                .rejected
-                                .iter()
-                                .map(|r| format!("{r:?}"))
-                                .take(3)
-                                .collect::<Vec<_>>()
-                                .join("; ")
-                        ),
+                        None => Infeasible::NoCandidate {
+                            rejected: pick.grasps.rejected.iter().take(3).cloned().collect(),
+                        },
                     };
-                    self.event("plan", format!("nothing feasible: {detail}"));
+                    self.event(EventKind::NothingFeasible {
+                        why: detail.clone(),
+                    });
                     if infeasible_views >= infeasible_to_stop {
                         return Ok(StopReason::NoFeasibleGrasp { detail });
                     }
@@ -743,10 +858,10 @@ impl<Io: CellIo> Run<'_, Io> {
                     if attempt.outcome != PickOutcome::Placed {
                         self.avoid(&attempt);
                     }
-                    self.event(
-                        "pick",
-                        format!("attempt {attempt_index}: {}", attempt.outcome.cause()),
-                    );
+                    self.event(EventKind::Pick {
+                        attempt: attempt_index,
+                        outcome: attempt.outcome.clone(),
+                    });
                     self.report.attempts.push(attempt);
                     next = Next::View;
                 }
@@ -770,12 +885,12 @@ impl<Io: CellIo> Run<'_, Io> {
             .rposition(|p| *p == Phase::ApproachToGrasp)
             .map(|k| k + 1)
             .unwrap_or(n);
-        self.event("execute", format!("approach, {} samples", grasp_end));
+        self.event(EventKind::Approach { samples: grasp_end });
         let e = self.io.execute(samples, 0..grasp_end)?;
         attempt.max_tracking_error = e.max_tracking_error;
-        self.event("close", String::new());
+        self.event(EventKind::Close);
         let sensor = self.io.grip()?;
-        self.event("lift", format!("gripper: {sensor:?}"));
+        self.event(EventKind::Lift { gripper: sensor });
         let e = self.io.execute(samples, grasp_end..n)?;
         attempt.max_tracking_error = attempt.max_tracking_error.max(e.max_tracking_error);
         if sensor == GripSensor::Empty {
@@ -788,7 +903,7 @@ impl<Io: CellIo> Run<'_, Io> {
                 during: "lift".into(),
             });
         }
-        self.event("place", String::new());
+        self.event(EventKind::Place);
         let place_q = self.settings.place_q.clone();
         let e = self.joint_move(&place_q, Phase::ToPlace)?;
         attempt.max_tracking_error = attempt.max_tracking_error.max(e.max_tracking_error);
@@ -852,24 +967,17 @@ impl<Io: CellIo> Run<'_, Io> {
         let n = match nudge {
             Ok(n) => n,
             Err(reasons) => {
-                self.event("nudge", format!("no nudge: {}", reasons.join("; ")));
+                self.event(EventKind::NoNudge { reasons });
                 return Ok(false);
             }
         };
         let d = n.direction;
-        self.event(
-            "nudge",
-            format!(
-                "object {}: no grasp plans; pressing on it and dragging it {:.0} mm along \
-                 [{:.2}, {:.2}, {:.2}] away from the {}",
-                n.object_id,
-                settings.drag * 1e3,
-                d.x,
-                d.y,
-                d.z,
-                n.away_from
-            ),
-        );
+        self.event(EventKind::Nudge {
+            object_id: n.object_id,
+            drag: settings.drag,
+            direction: [d.x, d.y, d.z],
+            away_from: n.away_from,
+        });
         let samples = &n.plan.result.samples;
         // The nudge returns to the view pose (see `plan_nudge`).
         self.review_unwind.clear();
