@@ -3,6 +3,7 @@
 //! hand-built simulation report; with the `rerun` feature, `--rrd` writes a recording.
 
 use pickcell::cell::Cell;
+use pickcell::viz::report::EpisodeSuccess;
 use pickcell::viz::{render_report_svg, write_report_svg, SimReportPlot};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -191,7 +192,25 @@ fn no_plots_writes_none_and_removes_stale_ones() {
 #[test]
 fn report_svg_shows_episodes_failures_and_cycle_times() {
     let plot = SimReportPlot {
-        episode_success_rate: vec![1.0, 0.5, 1.0, 0.75, 1.0, 0.0, 1.0, 1.0],
+        // Success rates 1, 0.5, 1, 0.75, 1, 0, 1, 1.
+        episodes: [
+            (4, 4),
+            (2, 1),
+            (1, 1),
+            (4, 3),
+            (1, 1),
+            (1, 0),
+            (1, 1),
+            (1, 1),
+        ]
+        .into_iter()
+        .enumerate()
+        .map(|(episode, (attempts, successes))| EpisodeSuccess {
+            episode,
+            attempts,
+            successes,
+        })
+        .collect(),
         failures_by_cause: vec![
             ("grasp slipped during lift".into(), 3),
             ("no grasp candidate".into(), 1),

@@ -3,13 +3,15 @@
 
 use super::perception::load_cell;
 use super::{emit, CliError, Outcome};
-use crate::sim::{run_episode, ArmKind, EpisodeReport, EpisodeSettings, FaultConfig};
+use crate::sim::episode::{run_episode_with_progress, PickProgress, SimTotal};
+use crate::sim::{ArmKind, EpisodeReport, EpisodeSettings, FaultConfig};
 use clap::Args;
 use rayon::prelude::*;
 use serde_json::{json, Value};
-use std::collections::BTreeMap;
+use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]
 pub struct SimArgs {
@@ -89,71 +91,121 @@ fn parse_size(text: &str) -> Result<[u32; 2], CliError> {
     Ok([w, h])
 }
 
-/// The totals over episodes.
-pub fn total_json(reports: &[EpisodeReport], wall: f64) -> Value {
-    let sum = |f: &dyn Fn(&EpisodeReport) -> f64| reports.iter().map(f).sum::<f64>();
-    let attempts = sum(&|r| r.attempts as f64);
-    let successes = sum(&|r| r.successes as f64);
-    let sim_time = sum(&|r| r.sim_time);
-    let episode_wall = sum(&|r| r.wall_time);
-    let setup_wall = sum(&|r| r.setup_wall_time);
-    let compute = sum(&|r| r.compute_time_per_pick * r.attempts as f64);
-    let mut causes: BTreeMap<String, usize> = BTreeMap::new();
-    let mut stops: BTreeMap<String, usize> = BTreeMap::new();
-    for r in reports {
-        for (k, v) in &r.failures_by_cause {
-            *causes.entry(k.clone()).or_insert(0) += v;
-        }
-        let stop = serde_json::to_value(&r.stop)
-            .ok()
-            .and_then(|v| v.get("reason").and_then(|s| s.as_str().map(String::from)))
-            .unwrap_or_default();
-        *stops.entry(stop).or_insert(0) += 1;
-    }
-    json!({
-        "episodes": reports.len(),
-        "objects": sum(&|r| r.objects as f64) as usize,
-        "placed": sum(&|r| r.placed as f64) as usize,
-        "remaining_in_bin": sum(&|r| r.remaining_in_bin as f64) as usize,
-        "attempts": attempts as usize,
-        "successes": successes as usize,
-        "success_rate": if attempts > 0.0 { successes / attempts } else { 0.0 },
-        "failures_by_cause": causes,
-        "slipped": sum(&|r| r.slipped as f64) as usize,
-        "reviews": sum(&|r| r.reviews as f64) as u64,
-        "nudges": sum(&|r| r.nudges as f64) as u64,
-        "perception_failures": sum(&|r| r.perception_failures as f64) as u64,
-        "collisions": sum(&|r| r.collisions as f64) as usize,
-        "limit_violations": sum(&|r| r.limit_violations as f64) as u64,
-        "mean_cycle_time": if successes > 0.0 { sim_time / successes } else { 0.0 },
-        "compute_time_per_pick": if attempts > 0.0 { compute / attempts } else { 0.0 },
-        "sim_time": sim_time,
-        // Per core: simulated seconds over the wall seconds of the episode that simulated them.
-        "real_time_factor": if episode_wall > 0.0 { sim_time / episode_wall } else { 0.0 },
-        "wall_time": wall,
-        // Building the worlds and settling the objects, outside the real-time factor.
-        "setup_wall_time": setup_wall,
-        "stops": stops,
-    })
+/// A rate as a percentage, or "no attempts" where there is none.
+fn percent(rate: Option<f64>) -> String {
+    rate.map_or_else(|| "no attempts".into(), |r| format!("{:.1} %", 100.0 * r))
 }
 
-/// The numbers of `report.svg`: success per episode, failures by cause (summed), and the cycle
-/// time of every successful pick.
-fn report_plot(reports: &[EpisodeReport]) -> crate::viz::SimReportPlot {
-    let mut causes: BTreeMap<String, usize> = BTreeMap::new();
-    for r in reports {
-        for (k, v) in &r.failures_by_cause {
-            *causes.entry(k.clone()).or_insert(0) += v;
-        }
+/// Objects neither placed nor in the bin (knocked out of it), said when there are any.
+fn out_of_bin(objects: usize, placed: usize, in_bin: usize) -> String {
+    match objects.saturating_sub(placed + in_bin) {
+        0 => String::new(),
+        n => format!(", {n} out of the bin"),
     }
-    crate::viz::SimReportPlot {
-        episode_success_rate: reports.iter().map(|r| r.success_rate).collect(),
-        failures_by_cause: causes.into_iter().collect(),
-        cycle_times_s: reports
-            .iter()
-            .flat_map(|r| r.attempts_detail.iter().filter(|a| a.success))
-            .map(|a| a.cycle_time)
-            .collect(),
+}
+
+/// The stderr line of one finished episode.
+pub fn episode_line(k: usize, r: &EpisodeReport) -> String {
+    format!(
+        "episode {k} (seed {}): placed {} of {} objects, {} left in the bin{}; {} attempts, {} \
+         successes ({}); stop: {}; {:.1} s simulated",
+        r.seed,
+        r.placed,
+        r.objects,
+        r.remaining_in_bin,
+        out_of_bin(r.objects, r.placed, r.remaining_in_bin),
+        r.attempts,
+        r.successes,
+        percent(r.success_rate),
+        r.stop.reason(),
+        r.sim_time
+    )
+}
+
+/// The stderr summary of a run of `cell`.
+pub fn total_line(cell: &str, t: &SimTotal) -> String {
+    format!(
+        "{cell}: placed {} of {} objects, {} left in the bin{} ({} episode(s)); {} attempts, {} \
+         successes ({}), {} collisions, {} limit violations, RTF {}",
+        t.placed,
+        t.objects,
+        t.remaining_in_bin,
+        out_of_bin(t.objects, t.placed, t.remaining_in_bin),
+        t.episodes,
+        t.attempts,
+        t.successes,
+        percent(t.success_rate),
+        t.collisions,
+        t.limit_violations,
+        t.real_time_factor
+            .map_or_else(|| "-".into(), |f| format!("{f:.1}"))
+    )
+}
+
+/// Progress of a run: on a terminal a bar that ticks steadily and counts picks and placed
+/// objects as they happen; otherwise one line per finished episode.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    tty: bool,
+    objects: usize,
+    picks: AtomicUsize,
+    placed: AtomicUsize,
+}
+
+impl Progress {
+    fn new(episodes: usize, objects: usize) -> Progress {
+        let tty = std::io::stderr().is_terminal();
+        let bar = if tty {
+            let bar = indicatif::ProgressBar::new(episodes as u64);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{spinner} {msg} [{bar:30}] {pos}/{len} episodes ({elapsed}, eta {eta})",
+            ) {
+                bar.set_style(style);
+            }
+            bar.enable_steady_tick(Duration::from_millis(200));
+            bar
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        let p = Progress {
+            bar,
+            tty,
+            objects: episodes * objects,
+            picks: AtomicUsize::new(0),
+            placed: AtomicUsize::new(0),
+        };
+        p.show();
+        p
+    }
+
+    fn show(&self) {
+        self.bar.set_message(format!(
+            "sim: {} picks, {} of {} objects placed",
+            self.picks.load(Ordering::Relaxed),
+            self.placed.load(Ordering::Relaxed),
+            self.objects
+        ));
+    }
+
+    fn pick(&self, p: &PickProgress) {
+        self.picks.fetch_add(1, Ordering::Relaxed);
+        if p.success {
+            self.placed.fetch_add(1, Ordering::Relaxed);
+        }
+        self.show();
+    }
+
+    fn episode_done(&self, k: usize, r: &Result<EpisodeReport, String>) {
+        let line = match r {
+            Ok(r) => episode_line(k, r),
+            Err(e) => format!("episode {k}: failed: {e}"),
+        };
+        if self.tty {
+            self.bar.println(line);
+        } else {
+            eprintln!("{line}");
+        }
+        self.bar.inc(1);
     }
 }
 
@@ -232,40 +284,33 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             String::new()
         }
     );
-    let bar = indicatif::ProgressBar::new(episodes.len() as u64);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{msg} [{bar:40}] {pos}/{len} episodes ({elapsed}, eta {eta})",
-    ) {
-        bar.set_style(style);
-    }
-    bar.set_message("sim");
-    bar.tick();
+    let progress = Progress::new(episodes.len(), a.objects);
     let wall = Instant::now();
     let results: Vec<(usize, Result<EpisodeReport, String>)> = pool.install(|| {
         episodes
             .par_iter()
             .map(|&k| {
-                let r = run_episode(&cell, &settings_for(k)).map_err(|e| e.to_string());
-                bar.inc(1);
+                let r =
+                    run_episode_with_progress(&cell, &settings_for(k), &mut |p| progress.pick(&p))
+                        .map_err(|e| e.to_string());
+                progress.episode_done(k, &r);
                 (k, r)
             })
             .collect()
     });
-    bar.finish_and_clear();
+    progress.bar.finish_and_clear();
     let wall = wall.elapsed().as_secs_f64();
     let mut reports = Vec::new();
     let mut errors = Vec::new();
     for (k, r) in results {
         match r {
             Ok(r) => reports.push((k, r)),
-            Err(e) => {
-                eprintln!("episode {k}: {e}");
-                errors.push(json!({"episode": k, "error": e}));
-            }
+            Err(e) => errors.push(json!({"episode": k, "error": e})),
         }
     }
     let only: Vec<EpisodeReport> = reports.iter().map(|(_, r)| r.clone()).collect();
-    let total = total_json(&only, wall);
+    let total = SimTotal::of(&only, wall);
+    let total_json = serde_json::to_value(&total).map_err(|e| CliError::Output(e.to_string()))?;
     let failed = !errors.is_empty()
         || only
             .iter()
@@ -290,7 +335,7 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             "seed": a.seed,
             "shard": [shard_i, shard_n],
             "settings": serde_json::to_value(settings_for(0)).unwrap_or(Value::Null),
-            "total": total,
+            "total": total_json,
             "episodes": episodes_json,
             "errors": errors,
         });
@@ -303,22 +348,16 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
         })?;
         eprintln!("wrote {}", path.display());
         if !a.no_plots {
-            let plot = report_plot(&only);
+            let numbered: Vec<(usize, &EpisodeReport)> =
+                reports.iter().map(|(k, r)| (*k, r)).collect();
+            let plot = crate::viz::SimReportPlot::from_episodes(&numbered);
             let path = dir.join("report.svg");
             crate::viz::write_report_svg(&path, &plot)
                 .map_err(|e| CliError::Output(e.to_string()))?;
             eprintln!("wrote {}", path.display());
         }
     }
-    eprintln!(
-        "{} attempts, {} successes ({:.1} %), {} collisions, {} limit violations, RTF {:.1}",
-        total["attempts"],
-        total["successes"],
-        100.0 * total["success_rate"].as_f64().unwrap_or(0.0),
-        total["collisions"],
-        total["limit_violations"],
-        total["real_time_factor"].as_f64().unwrap_or(0.0)
-    );
-    emit(&json!({"cell": cell.config.name, "total": total, "errors": errors}))?;
+    eprintln!("{}", total_line(&cell.config.name, &total));
+    emit(&json!({"cell": cell.config.name, "total": total_json, "errors": errors}))?;
     Ok(if failed { Outcome::Failed } else { Outcome::Ok })
 }

@@ -167,7 +167,9 @@ pub struct EpisodeReport {
     pub remaining_in_bin: usize,
     pub attempts: usize,
     pub successes: usize,
-    pub success_rate: f64,
+    /// Successes over attempts; None (JSON null) for an episode without attempts, which has no
+    /// success rate.
+    pub success_rate: Option<f64>,
     pub failures_by_cause: BTreeMap<String, usize>,
     /// Attempts whose object moved in the grasp beyond the slip limits (held or not).
     pub slipped: usize,
@@ -180,10 +182,10 @@ pub struct EpisodeReport {
     pub collision_events: Vec<Collision>,
     pub limit_violations: u64,
     pub first_limit_violation: Option<String>,
-    /// Simulated seconds per successful pick, over the run.
-    pub mean_cycle_time: f64,
-    /// Wall seconds of perception and planning per attempt.
-    pub compute_time_per_pick: f64,
+    /// Simulated seconds per successful pick, over the run (None without a success).
+    pub mean_cycle_time: Option<f64>,
+    /// Wall seconds of perception and planning per attempt (None without an attempt).
+    pub compute_time_per_pick: Option<f64>,
     /// Simulated and wall seconds of the closed-loop run (from the start-up hold to the stop).
     pub sim_time: f64,
     pub wall_time: f64,
@@ -238,6 +240,24 @@ pub struct SimCell<'a> {
     miss_reason: Option<String>,
     perception_calls: u32,
     attempt: u32,
+    /// World time at the start of the closed-loop run (for the progress reports).
+    sim_t0: f64,
+    /// Told after every release.
+    progress: &'a mut dyn FnMut(PickProgress),
+}
+
+/// One pick attempt finished, reported while the episode runs (see
+/// [`run_episode_with_progress`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PickProgress {
+    /// Attempts finished so far in this episode, this one included.
+    pub attempts: usize,
+    /// Objects placed so far in this episode.
+    pub placed: usize,
+    /// Whether this attempt placed its object.
+    pub success: bool,
+    /// Simulated time since the closed-loop run started (s).
+    pub sim_time: f64,
 }
 
 /// Time the arm holds its start configuration before the controller starts (s).
@@ -593,8 +613,15 @@ impl CellIo for SimCell<'_> {
         self.grip_time = None;
         self.gripped_at = None;
         self.grip_offset = None;
+        let success = truth.success;
         self.truths.push(truth);
         self.attempt += 1;
+        (self.progress)(PickProgress {
+            attempts: self.truths.len(),
+            placed: self.truths.iter().filter(|t| t.success).count(),
+            success,
+            sim_time: self.world.time() - self.sim_t0,
+        });
         Ok(())
     }
 }
@@ -602,6 +629,15 @@ impl CellIo for SimCell<'_> {
 /// Runs one episode of `cell` (planning with `believed`, the cell as the controller knows it:
 /// the same cell, or one with a hand-eye error injected).
 pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeReport, SimError> {
+    run_episode_with_progress(cell, settings, &mut |_| {})
+}
+
+/// [`run_episode`], telling `progress` as each pick attempt ends (after the release).
+pub fn run_episode_with_progress(
+    cell: &Cell,
+    settings: &EpisodeSettings,
+    progress: &mut dyn FnMut(PickProgress),
+) -> Result<EpisodeReport, SimError> {
     let wall = Instant::now();
     let mut faults = FaultInjector::new(settings.faults.clone(), settings.seed)?;
     let camera = sim_camera(cell, &settings.sensor)?;
@@ -683,6 +719,8 @@ pub fn run_episode(cell: &Cell, settings: &EpisodeSettings) -> Result<EpisodeRep
         miss_reason: None,
         perception_calls: 0,
         attempt: 0,
+        sim_t0,
+        progress,
     };
     // Power-up: the motors take the view configuration before the controller starts (the
     // multibody's link poses only follow its joints once the world has stepped).
@@ -795,11 +833,7 @@ fn report(
             .count(),
         attempts,
         successes,
-        success_rate: if attempts > 0 {
-            successes as f64 / attempts as f64
-        } else {
-            0.0
-        },
+        success_rate: (attempts > 0).then(|| successes as f64 / attempts as f64),
         failures_by_cause,
         slipped: truths.iter().filter(|t| t.slipped).count(),
         reviews: run.reviews,
@@ -809,16 +843,8 @@ fn report(
         collision_events: io.collisions,
         limit_violations: stats.limit_violations,
         first_limit_violation: stats.first_limit_violation.clone(),
-        mean_cycle_time: if successes > 0 {
-            sim_time / successes as f64
-        } else {
-            0.0
-        },
-        compute_time_per_pick: if attempts > 0 {
-            run.compute_time / attempts as f64
-        } else {
-            0.0
-        },
+        mean_cycle_time: (successes > 0).then(|| sim_time / successes as f64),
+        compute_time_per_pick: (attempts > 0).then(|| run.compute_time / attempts as f64),
         sim_time,
         wall_time,
         setup_wall_time,
@@ -832,6 +858,98 @@ fn report(
         faults: io.faults.stats().clone(),
         attempts_detail: truths,
         events: run.events,
+    }
+}
+
+/// The totals over the episodes of a run (`report.json`'s `total`). Ratios without a
+/// denominator (no attempt, no success, no episode) are None (JSON null), not 0.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SimTotal {
+    pub episodes: usize,
+    /// Episodes that made no attempt: they have no success rate and are left out of
+    /// `mean_episode_success_rate`.
+    pub episodes_without_attempts: usize,
+    pub objects: usize,
+    pub placed: usize,
+    pub remaining_in_bin: usize,
+    pub attempts: usize,
+    pub successes: usize,
+    /// Successes over attempts, all episodes pooled.
+    pub success_rate: Option<f64>,
+    /// The mean of the episodes' success rates over the episodes with attempts (the dashed
+    /// line of `report.svg`).
+    pub mean_episode_success_rate: Option<f64>,
+    pub failures_by_cause: BTreeMap<String, usize>,
+    pub slipped: usize,
+    pub reviews: u64,
+    pub nudges: u64,
+    pub perception_failures: u64,
+    pub collisions: usize,
+    pub limit_violations: u64,
+    /// Simulated seconds per successful pick.
+    pub mean_cycle_time: Option<f64>,
+    /// Wall seconds of perception and planning per attempt.
+    pub compute_time_per_pick: Option<f64>,
+    pub sim_time: f64,
+    /// Per core: simulated seconds over the wall seconds of the episodes that simulated them.
+    pub real_time_factor: Option<f64>,
+    /// Wall seconds of the whole run.
+    pub wall_time: f64,
+    /// Building the worlds and settling the objects, outside the real-time factor (s).
+    pub setup_wall_time: f64,
+    /// How many episodes stopped for each reason.
+    pub stops: BTreeMap<String, usize>,
+}
+
+impl SimTotal {
+    /// The totals of `reports`, run in `wall_time` seconds.
+    pub fn of(reports: &[EpisodeReport], wall_time: f64) -> SimTotal {
+        // Summed from +0.0: an empty f64 sum is −0.0.
+        let sum = |f: &dyn Fn(&EpisodeReport) -> f64| reports.iter().fold(0.0, |a, r| a + f(r));
+        let count = |f: &dyn Fn(&EpisodeReport) -> usize| reports.iter().map(f).sum::<usize>();
+        let attempts = count(&|r| r.attempts);
+        let successes = count(&|r| r.successes);
+        let sim_time = sum(&|r| r.sim_time);
+        let episode_wall = sum(&|r| r.wall_time);
+        let compute = sum(&|r| r.compute_time_per_pick.unwrap_or(0.0) * r.attempts as f64);
+        let rates: Vec<f64> = reports.iter().filter_map(|r| r.success_rate).collect();
+        let mut failures_by_cause: BTreeMap<String, usize> = BTreeMap::new();
+        let mut stops: BTreeMap<String, usize> = BTreeMap::new();
+        for r in reports {
+            for (k, v) in &r.failures_by_cause {
+                *failures_by_cause.entry(k.clone()).or_insert(0) += v;
+            }
+            *stops.entry(r.stop.reason().to_string()).or_insert(0) += 1;
+        }
+        SimTotal {
+            episodes: reports.len(),
+            episodes_without_attempts: reports.len() - rates.len(),
+            objects: count(&|r| r.objects),
+            placed: count(&|r| r.placed),
+            remaining_in_bin: count(&|r| r.remaining_in_bin),
+            attempts,
+            successes,
+            success_rate: (attempts > 0).then(|| successes as f64 / attempts as f64),
+            mean_episode_success_rate: (!rates.is_empty())
+                .then(|| rates.iter().sum::<f64>() / rates.len() as f64),
+            failures_by_cause,
+            slipped: count(&|r| r.slipped),
+            reviews: reports.iter().map(|r| u64::from(r.reviews)).sum(),
+            nudges: reports.iter().map(|r| u64::from(r.nudges)).sum(),
+            perception_failures: reports
+                .iter()
+                .map(|r| u64::from(r.perception_failures))
+                .sum(),
+            collisions: count(&|r| r.collisions),
+            limit_violations: reports.iter().map(|r| r.limit_violations).sum(),
+            mean_cycle_time: (successes > 0).then(|| sim_time / successes as f64),
+            compute_time_per_pick: (attempts > 0).then(|| compute / attempts as f64),
+            sim_time,
+            real_time_factor: (episode_wall > 0.0).then(|| sim_time / episode_wall),
+            wall_time,
+            setup_wall_time: sum(&|r| r.setup_wall_time),
+            stops,
+        }
     }
 }
 

@@ -9,25 +9,83 @@ use std::path::Path;
 
 const PLOT: &str = "report.svg";
 
+/// One episode's picks, numbered as in `report.json` (episode k runs with seed S + k).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EpisodeSuccess {
+    pub episode: usize,
+    pub attempts: usize,
+    pub successes: usize,
+}
+
+impl EpisodeSuccess {
+    /// Successes over attempts; None for an episode without attempts (it has no rate).
+    pub fn rate(&self) -> Option<f64> {
+        (self.attempts > 0).then(|| self.successes as f64 / self.attempts as f64)
+    }
+}
+
 /// What a simulation run reports, as plain numbers.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SimReportPlot {
-    /// Per episode, the fraction of its picks that succeeded (0..=1; 0 or 1 for one pick).
-    pub episode_success_rate: Vec<f64>,
+    /// Per episode, in the order drawn.
+    pub episodes: Vec<EpisodeSuccess>,
     /// Failure causes and how often each occurred (each cause once).
     pub failures_by_cause: Vec<(String, usize)>,
-    /// Cycle time of every pick (s).
+    /// Cycle time of every successful pick (s).
     pub cycle_times_s: Vec<f64>,
 }
 
 impl SimReportPlot {
+    /// The plot of a run's episodes, each with its number in `report.json`.
+    pub fn from_episodes(episodes: &[(usize, &crate::sim::EpisodeReport)]) -> SimReportPlot {
+        let mut causes: std::collections::BTreeMap<String, usize> = Default::default();
+        for (_, r) in episodes {
+            for (k, v) in &r.failures_by_cause {
+                *causes.entry(k.clone()).or_insert(0) += v;
+            }
+        }
+        SimReportPlot {
+            episodes: episodes
+                .iter()
+                .map(|(k, r)| EpisodeSuccess {
+                    episode: *k,
+                    attempts: r.attempts,
+                    successes: r.successes,
+                })
+                .collect(),
+            failures_by_cause: causes.into_iter().collect(),
+            cycle_times_s: episodes
+                .iter()
+                .flat_map(|(_, r)| r.attempts_detail.iter().filter(|a| a.success))
+                .map(|a| a.cycle_time)
+                .collect(),
+        }
+    }
+
+    /// Successes over attempts, all episodes pooled (`total.success_rate` of `report.json`).
+    pub fn success_rate(&self) -> Option<f64> {
+        let attempts: usize = self.episodes.iter().map(|e| e.attempts).sum();
+        let successes: usize = self.episodes.iter().map(|e| e.successes).sum();
+        (attempts > 0).then(|| successes as f64 / attempts as f64)
+    }
+
+    /// The mean of the episodes' success rates, leaving out episodes without attempts
+    /// (`total.mean_episode_success_rate`).
+    pub fn mean_episode_success_rate(&self) -> Option<f64> {
+        let rates: Vec<f64> = self.episodes.iter().filter_map(|e| e.rate()).collect();
+        (!rates.is_empty()).then(|| mean(&rates))
+    }
+
     pub fn validate(&self) -> Result<(), VizError> {
-        for (k, v) in self.episode_success_rate.iter().enumerate() {
-            if !(v.is_finite() && (0.0..=1.0).contains(v)) {
+        for (k, e) in self.episodes.iter().enumerate() {
+            if e.successes > e.attempts {
                 return Err(invalid(
                     PLOT,
-                    format!("episode_success_rate[{k}]"),
-                    format!("must be a fraction in [0, 1], got {v}"),
+                    format!("episodes[{k}]"),
+                    format!(
+                        "{} successes in {} attempts: cannot succeed more often than tried",
+                        e.successes, e.attempts
+                    ),
                 ));
             }
         }
@@ -172,17 +230,25 @@ fn draw<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     let (header, body) = root.split_vertically(50);
-    let episodes = plot.episode_success_rate.len();
+    let episodes = plot.episodes.len();
+    let attempts: usize = plot.episodes.iter().map(|e| e.attempts).sum();
     let failures: usize = plot.failures_by_cause.iter().map(|(_, n)| n).sum();
+    // The same numbers as report.json's total: the pooled rate and the per-episode mean, the
+    // latter over the episodes with attempts only.
     let mut title = format!(
-        "simulation report: {episodes} episode(s), {} pick cycle(s), {failures} failure(s)",
+        "simulation report: {episodes} episode(s), {attempts} attempt(s), {} placed, \
+         {failures} failure(s)",
         plot.cycle_times_s.len()
     );
-    if episodes > 0 {
-        title.push_str(&format!(
-            ", mean success {:.1} %",
-            100.0 * mean(&plot.episode_success_rate)
-        ));
+    if let Some(r) = plot.success_rate() {
+        title.push_str(&format!(", success {:.1} %", 100.0 * r));
+    }
+    if let Some(m) = plot.mean_episode_success_rate() {
+        title.push_str(&format!(", mean per episode {:.1} %", 100.0 * m));
+    }
+    let idle = plot.episodes.iter().filter(|e| e.attempts == 0).count();
+    if idle > 0 {
+        title.push_str(&format!(" ({idle} without attempts)"));
     }
     header.draw(&Text::new(
         title,
@@ -191,7 +257,7 @@ fn draw<DB: DrawingBackend>(
     ))?;
     let (top, bottom) = body.split_vertically(400);
     let (left, right) = bottom.split_horizontally(WIDTH / 2);
-    success_panel(&top, &plot.episode_success_rate)?;
+    success_panel(&top, &plot.episodes)?;
     failures_panel(&left, &plot.failures_by_cause)?;
     cycle_panel(&right, &plot.cycle_times_s)?;
     Ok(())
@@ -199,32 +265,33 @@ fn draw<DB: DrawingBackend>(
 
 fn success_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
-    rates: &[f64],
+    episodes: &[EpisodeSuccess],
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let title = "success rate per episode (%)";
-    if rates.is_empty() {
+    if episodes.is_empty() {
         return no_data(area, title, "no episodes");
     }
-    let n = rates.len() as f64;
+    let n = episodes.len() as f64;
+    // Bars at positions 0..n, labelled with the episodes' own numbers (those of report.json).
     let mut chart = ChartBuilder::on(area)
         .caption(title, bold(17))
         .margin(10)
         .margin_right(24)
         .x_label_area_size(44)
         .y_label_area_size(70)
-        .build_cartesian_2d(0.5..n + 0.5, 0.0..105.0)?;
+        .build_cartesian_2d(-0.5..n - 0.5, 0.0..105.0)?;
     chart
         .configure_mesh()
         .light_line_style(style::GRID.mix(0.0))
         .bold_line_style(style::GRID)
         .label_style(font(13))
         .axis_desc_style(font(14))
-        .x_labels(rates.len().min(20))
+        .x_labels(episodes.len().min(20))
         .x_label_formatter(&|x| {
-            if (x - x.round()).abs() < 1e-9 {
-                format!("{}", x.round() as i64)
-            } else {
-                String::new()
+            let i = x.round();
+            match episodes.get(i as usize) {
+                Some(e) if (x - i).abs() < 1e-9 && i >= 0.0 => format!("{}", e.episode),
+                _ => String::new(),
             }
         })
         .x_desc("episode")
@@ -232,44 +299,50 @@ fn success_panel<DB: DrawingBackend>(
         .y_label_formatter(&style::tick_formatter(105.0))
         .draw()?;
     let c = style::series_colour(0);
-    let half = if rates.len() <= 60 { 0.35 } else { 0.5 };
-    chart.draw_series(rates.iter().enumerate().map(|(k, r)| {
-        let x = k as f64 + 1.0;
-        let colour = if *r < 1.0 { style::LIMIT } else { c };
-        Rectangle::new(
-            [(x - half, 0.0), (x + half, 100.0 * r)],
-            colour.mix(0.8).filled(),
-        )
+    let half = if episodes.len() <= 60 { 0.35 } else { 0.5 };
+    chart.draw_series(episodes.iter().enumerate().map(|(k, e)| {
+        let x = k as f64;
+        let (top, colour) = match e.rate() {
+            Some(r) if r < 1.0 => (100.0 * r, style::LIMIT.mix(0.8)),
+            Some(r) => (100.0 * r, c.mix(0.8)),
+            // No attempts, no rate: a pale full-height bar, not a 0 % one.
+            None => (100.0, style::MUTED.mix(0.15)),
+        };
+        Rectangle::new([(x - half, 0.0), (x + half, top)], colour.filled())
     }))?;
-    // A bar of height zero is invisible: say it.
-    chart.draw_series(
-        rates
-            .iter()
-            .enumerate()
-            .filter(|(_, r)| **r == 0.0)
-            .map(|(k, _)| {
-                Text::new(
-                    "0 %",
-                    (k as f64 + 1.0, 0.0),
-                    anchored(bold(12), HPos::Center, VPos::Bottom).color(&style::LIMIT),
-                )
-            }),
-    )?;
-    let m = 100.0 * mean(rates);
-    chart.draw_series(DashedLineSeries::new(
-        [(0.5, m), (n + 0.5, m)],
-        8,
-        5,
-        RGBColor(0, 0, 0).stroke_width(2),
-    ))?;
-    chart.draw_series(std::iter::once(Text::new(
-        format!("mean {m:.1} %"),
-        (n + 0.5, m),
-        anchored(bold(13), HPos::Right, VPos::Bottom),
-    )))?;
+    // A bar of height zero is invisible, and a pale one needs its reason: say them.
+    let few = episodes.len() <= 20;
+    chart.draw_series(episodes.iter().enumerate().filter_map(|(k, e)| {
+        let (text, colour) = match e.rate() {
+            Some(r) if r == 0.0 => ("0 %", &style::LIMIT),
+            None if few => ("no attempts", &style::MUTED),
+            _ => return None,
+        };
+        Some(Text::new(
+            text,
+            (k as f64, 0.0),
+            anchored(bold(12), HPos::Center, VPos::Bottom).color(colour),
+        ))
+    }))?;
+    let rates: Vec<f64> = episodes.iter().filter_map(|e| e.rate()).collect();
+    if !rates.is_empty() {
+        let m = 100.0 * mean(&rates);
+        chart.draw_series(DashedLineSeries::new(
+            [(-0.5, m), (n - 0.5, m)],
+            8,
+            5,
+            RGBColor(0, 0, 0).stroke_width(2),
+        ))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!("mean {m:.1} %"),
+            (n - 0.5, m),
+            anchored(bold(13), HPos::Right, VPos::Bottom),
+        )))?;
+    }
     let pa = chart.plotting_area().strip_coord_spec();
     pa.draw(&Text::new(
-        "blue: every pick succeeded · red: at least one failed",
+        "blue: every pick succeeded · red: at least one failed · grey: no attempts (left out \
+         of the mean)",
         (6, 4),
         anchored(font(12), HPos::Left, VPos::Top).color(&style::MUTED),
     ))?;
@@ -321,15 +394,19 @@ fn failures_panel<DB: DrawingBackend>(
                 String::new()
             }
         })
-        .y_labels(n)
-        .y_label_formatter(&|v| match v {
-            SegmentValue::CenterOf(i) => names
-                .get(n.saturating_sub(1 + *i))
-                .cloned()
-                .unwrap_or_default(),
-            _ => String::new(),
-        })
+        // The mesh's own labels of a segmented axis skip a lone segment (one cause drew a bar
+        // without its name): the names are drawn beside their rows below instead.
+        .y_label_formatter(&|_| String::new())
         .draw()?;
+    let (x0, y0) = area.get_base_pixel();
+    for (k, name) in names.iter().enumerate() {
+        let (x, y) = chart.backend_coord(&(0.0, SegmentValue::CenterOf(n - 1 - k)));
+        area.draw(&Text::new(
+            name.clone(),
+            (x - x0 - 8, y - y0),
+            anchored(font(13), HPos::Right, VPos::Center),
+        ))?;
+    }
     // The most frequent cause at the top.
     chart.draw_series(sorted.iter().enumerate().map(|(k, (_, count))| {
         let row = n - 1 - k;
@@ -413,7 +490,16 @@ fn cycle_panel<DB: DrawingBackend>(
     sorted.sort_by(f64::total_cmp);
     let median = quantile(&sorted, 0.5);
     let m = mean(times);
-    for (x, label, anchor) in [(median, "median", HPos::Right), (m, "mean", HPos::Left)] {
+    // The two labels on separate lines (18 px apart): median and mean are often within a
+    // label's width of each other, and equal for one value.
+    let (_, h) = chart.plotting_area().dim_in_pixel();
+    let line = top * 1.2 * 18.0 / f64::from(h.max(1));
+    let (left, right) = if median <= m {
+        (HPos::Right, HPos::Left)
+    } else {
+        (HPos::Left, HPos::Right)
+    };
+    for (x, label, anchor, row) in [(median, "median", left, 0.0), (m, "mean", right, 1.0)] {
         chart.draw_series(DashedLineSeries::new(
             [(x, 0.0), (x, top * 1.2)],
             6,
@@ -422,7 +508,7 @@ fn cycle_panel<DB: DrawingBackend>(
         ))?;
         chart.draw_series(std::iter::once(Text::new(
             format!(" {label} {} s ", short(x)),
-            (x, top * 1.17),
+            (x, top * 1.17 - row * line),
             anchored(bold(13), anchor, VPos::Top),
         )))?;
     }
@@ -464,11 +550,18 @@ mod tests {
     #[test]
     fn bad_input_is_named() {
         let p = SimReportPlot {
-            episode_success_rate: vec![1.0, 1.5],
+            episodes: vec![
+                EpisodeSuccess::default(),
+                EpisodeSuccess {
+                    episode: 1,
+                    attempts: 1,
+                    successes: 2,
+                },
+            ],
             ..Default::default()
         };
         let e = p.validate().unwrap_err().to_string();
-        assert!(e.contains("episode_success_rate[1]"), "{e}");
+        assert!(e.contains("episodes[1]"), "{e}");
         let p = SimReportPlot {
             failures_by_cause: vec![("slip".into(), 1), ("slip".into(), 2)],
             ..Default::default()
