@@ -12,7 +12,7 @@ use crate::viz::{
 };
 use clap::Args;
 use serde_json::{json, Value};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct PlanArgs {
