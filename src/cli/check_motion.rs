@@ -1,9 +1,10 @@
-//! `pickcell check-motion`: the collision check of `plan` on an existing trajectory.csv.
+//! `pickcell check-motion`: the collision and joint-limit checks of `plan` on an existing
+//! trajectory.csv.
 
 use super::perception::load_cell;
 use super::{emit, CliError, Outcome};
 use crate::cell::{check_motion, collision_scene};
-use crate::trajectory::{Phase, Trajectory};
+use crate::trajectory::{check_joint_limits, Phase, Trajectory};
 use clap::Args;
 use serde_json::json;
 
@@ -27,7 +28,7 @@ const PHASES: [Phase; 6] = [
     Phase::ReviewArc,
 ];
 
-/// Reads t, q and phase of every row; every malformed row is reported (up to 20) at once.
+/// Reads t, q, qdot and phase of every row; every malformed row is reported (up to 20) at once.
 fn read_trajectory(path: &str, dof: usize) -> Result<Trajectory, CliError> {
     let text = std::fs::read_to_string(path).map_err(|source| CliError::Io {
         path: path.to_string(),
@@ -62,8 +63,8 @@ fn read_trajectory(path: &str, dof: usize) -> Result<Trajectory, CliError> {
             ));
             continue;
         }
-        let mut values = Vec::with_capacity(1 + dof);
-        for (c, s) in cols[..1 + dof].iter().enumerate() {
+        let mut values = Vec::with_capacity(1 + 2 * dof);
+        for (c, s) in cols[..1 + 2 * dof].iter().enumerate() {
             match s.trim().parse::<f64>() {
                 Ok(v) if v.is_finite() => values.push(v),
                 _ => problems.push(format!(
@@ -81,7 +82,7 @@ fn read_trajectory(path: &str, dof: usize) -> Result<Trajectory, CliError> {
                 cols[cols.len() - 1]
             ));
         }
-        if values.len() == 1 + dof {
+        if values.len() == 1 + 2 * dof {
             if let Some(&prev) = traj.t.last() {
                 if values[0] <= prev {
                     problems.push(format!(
@@ -92,7 +93,8 @@ fn read_trajectory(path: &str, dof: usize) -> Result<Trajectory, CliError> {
             }
             if let Some(p) = phase {
                 traj.t.push(values[0]);
-                traj.q.extend_from_slice(&values[1..]);
+                traj.q.extend_from_slice(&values[1..1 + dof]);
+                traj.qdot.extend_from_slice(&values[1 + dof..]);
                 traj.phase.push(*p);
             }
         }
@@ -116,6 +118,8 @@ pub fn check_motion_cmd(a: &CheckMotionArgs) -> Result<Outcome, CliError> {
     let scene = collision_scene(&cell).map_err(|e| CliError::BadInput(e.to_string()))?;
     let report =
         check_motion(&cell, &scene, &traj, None).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let limits = check_joint_limits(&cell.robot, &traj.t, &traj.q, &traj.qdot)
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
     let first = report
         .runs
         .iter()
@@ -127,15 +131,41 @@ pub fn check_motion_cmd(a: &CheckMotionArgs) -> Result<Outcome, CliError> {
         "samples": traj.t.len(),
         "clear": report.clear,
         "first_collision": first,
+        "within_limits": limits.within_limits,
+        "limits": limits,
         "report": report,
     }))?;
+    let mut failed = false;
     if let Some(e) = first {
         eprintln!(
             "check-motion: collision at t = {:.3} s between {} and {}",
             e.time, e.pair.a, e.pair.b
         );
+        failed = true;
+    }
+    for k in &limits.kinds {
+        if let Some(b) = &k.first {
+            eprintln!(
+                "check-motion: joint '{}' breaks its {} limit at t = {:.3} s ({:.4} against {:.4}; {} samples outside)",
+                b.joint,
+                k.kind.name(),
+                b.t,
+                b.value,
+                b.limit,
+                k.violations
+            );
+            failed = true;
+        }
+    }
+    for u in &limits.unchecked {
+        eprintln!("check-motion: not checked: {u}");
+    }
+    if failed {
         return Ok(Outcome::Failed);
     }
-    eprintln!("check-motion: clear ({} samples)", traj.t.len());
+    eprintln!(
+        "check-motion: clear and within the joint limits ({} samples)",
+        traj.t.len()
+    );
     Ok(Outcome::Ok)
 }

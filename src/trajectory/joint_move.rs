@@ -3,6 +3,9 @@
 //! the transfer to the place pose and back, where no Cartesian path is prescribed.
 
 use super::time_law::QuinticTimeLaw;
+
+/// Peak |d³σ/dτ³| of the normalised quintic σ(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (at τ = 0 and 1).
+const QUINTIC_PEAK_JERK: f64 = 60.0;
 use super::{Phase, TrajectoryError};
 use crate::kinematics::{jacobian, manipulability, smallest_singular_value, Data};
 use crate::model::RobotModel;
@@ -55,7 +58,8 @@ impl JointMoveSettings {
 /// A synchronised quintic move from `q0` to `q1`, sampled at `settings.dt` (samples from t = 0
 /// to the end inclusive), labelled `phase`. Both ends must be inside the position limits; the
 /// duration is the shortest for which every joint keeps its scaled velocity and acceleration
-/// limits. The `desired` and `reached` poses are the TCP at each sample (errors 0).
+/// limits and, where it has one, its jerk limit (unscaled: the quintic's peak jerk is
+/// 60 |Δq| / T³, at its start and end). The `desired` and `reached` poses are the TCP at each sample (errors 0).
 pub fn plan_joint_move(
     model: &RobotModel,
     q0: &[f64],
@@ -101,12 +105,16 @@ pub fn plan_joint_move(
                 joint: joint.clone(),
                 what: "acceleration",
             })?;
+        let dq = (q1[i] - q0[i]).abs();
         let d = QuinticTimeLaw::min_duration(
-            (q1[i] - q0[i]).abs(),
+            dq,
             v * settings.velocity_scale,
             a * settings.acceleration_scale,
         )?;
         duration = duration.max(d);
+        if let Some(j) = lim.jerk {
+            duration = duration.max((QUINTIC_PEAK_JERK * dq / j).cbrt());
+        }
     }
     // Whole control periods, so the last sample lands exactly on q1.
     let steps = (duration / settings.dt).ceil().max(1.0) as usize;

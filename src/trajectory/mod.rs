@@ -7,6 +7,8 @@
 //! - [`review_circle`]: the re-view arc of the camera around a centre point.
 //! - [`tracking`]: CLIK (Eq. 5-6) at the controller rate along any [`CartesianPath`], every
 //!   sample checked against joint limits, tracking errors and singularity, with time scaling.
+//! - [`limits`]: the same joint-limit checks (position, velocity, acceleration, jerk) on a
+//!   trajectory read back from a file.
 //! - [`joint_move`]: synchronised quintic free-space moves in joint space (transfer to the place
 //!   pose and back).
 //! - [`plan`]: [`plan_grasp`] / [`plan_review_circle`] with [`PlanSettings`], the summary and the
@@ -17,6 +19,7 @@
 
 pub mod grasp_path;
 pub mod joint_move;
+pub mod limits;
 pub mod plan;
 pub mod review_circle;
 pub mod time_law;
@@ -24,6 +27,7 @@ pub mod tracking;
 
 pub use grasp_path::{AfterLift, GraspPath, GraspPathSpec, LinearSegment};
 pub use joint_move::{plan_joint_move, JointMoveSettings};
+pub use limits::{check_joint_limits, KindReport, LimitBreach, LimitReport};
 pub use plan::{
     plan_grasp, plan_review_circle, tcp_T_cam_from_flange, write_trajectory_csv,
     write_trajectory_csv_file, ClikGains, GraspPlan, PlanSettings, PlanSummary, ReviewPlan,
@@ -34,8 +38,8 @@ pub use time_law::{
     quintic_normalised, QuinticTimeLaw, QUINTIC_PEAK_ACCELERATION, QUINTIC_PEAK_VELOCITY,
 };
 pub use tracking::{
-    track, track_with_time_scaling, LimitKind, TrackResult, TrackSettings, TrackStatus,
-    TrackSummary, Trajectory,
+    sample_jerk, track, track_with_time_scaling, JointExtreme, LimitKind, TrackResult,
+    TrackSettings, TrackStatus, TrackSummary, Trajectory,
 };
 
 use crate::spatial::Pose;

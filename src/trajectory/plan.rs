@@ -366,6 +366,8 @@ pub struct JointLimitsUsed {
     pub upper: f64,
     pub velocity: Option<f64>,
     pub acceleration: Option<f64>,
+    /// Checked on every sample when given (the Panda's); None: the robot has no jerk limit.
+    pub jerk: Option<f64>,
 }
 
 /// Limits and thresholds the plan was checked against.
@@ -420,6 +422,7 @@ fn limits_used(model: &RobotModel, s: &PlanSettings) -> LimitsUsed {
                 upper: l.upper,
                 velocity: l.velocity,
                 acceleration: l.acceleration,
+                jerk: l.jerk,
             })
             .collect(),
         dt: s.dt,

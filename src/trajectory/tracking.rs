@@ -7,7 +7,8 @@
 //! ([`crate::ik::qp_step`]) replaces it; a position bound fails the plan instead (slowing down
 //! cannot move a joint range). Then q_{k+1} = q_k + qdot_k dt.
 //!
-//! Every sample is checked for: joint position, velocity and acceleration limits; tracking error
+//! Every sample is checked for: joint position, velocity, acceleration and (where the robot has
+//! them, the Panda) jerk limits; tracking error
 //! (position m, orientation rad) against thresholds, and tighter tolerances at the end of every
 //! phase (the waypoints: approach, grasp, ...); the Jacobian's smallest singular value; the
 //! largest |dq| per sample (no configuration flips). A failed check stops the run with a
@@ -15,8 +16,20 @@
 //! kept, so the trajectory never leaves the limits.
 //!
 //! [`track_with_time_scaling`] re-tracks with the offending phase stretched when the cause is
-//! speed (a velocity/acceleration bound that needed the QP, a tracking error, a jump), a bounded
-//! number of times.
+//! speed (a velocity/acceleration bound that needed the QP, a jerk bound, a tracking error, a
+//! jump), a bounded number of times.
+//!
+//! Jerk is that of the commanded signal, as the robot's controller sees it (libfranka's rate
+//! limiter differentiates the commanded joint velocities the same way at 1 kHz): with qdot_k the velocity commanded over
+//! [t_k, t_k + dt), qddot_k = (qdot_k − qdot_{k−1}) / dt and jerk_k = (qddot_k − qddot_{k−1}) / dt
+//! = (qdot_k − 2 qdot_{k−1} + qdot_{k−2}) / dt², the arm at rest before t_0 and stopped after the
+//! last sample. Nothing is filtered or smoothed: a step in the commanded acceleration (a bounded
+//! QP step, a kink in the CLIK correction) is a jerk of Δqddot / dt and is checked as such. The
+//! second difference amplifies errors in qdot by 1/dt² (1e6 at 1 kHz); qdot is exact to round-off
+//! (~1e-15 rad/s, a floor of ~1e-9 rad/s³), and the CLIK output is smooth between phase starts: on
+//! the seed Panda plan the sample-to-sample wiggle of the jerk there is below 1e-4 rad/s³, against
+//! limits of 3750 rad/s³ and more. What the check sees is the commanded trajectory's own jerk,
+//! including the steps at phase starts and the stop. See [`sample_jerk`].
 
 use super::{CartesianPath, Phase, PhaseSpan, TrajectoryError};
 use crate::ik::{
@@ -128,6 +141,7 @@ pub enum LimitKind {
     Position,
     Velocity,
     Acceleration,
+    Jerk,
 }
 
 impl LimitKind {
@@ -136,6 +150,7 @@ impl LimitKind {
             LimitKind::Position => "position",
             LimitKind::Velocity => "velocity",
             LimitKind::Acceleration => "acceleration",
+            LimitKind::Jerk => "jerk",
         }
     }
 }
@@ -286,6 +301,23 @@ impl Trajectory {
         self.t.len()
     }
 
+    /// Keeps the first `len` samples.
+    pub fn truncate(&mut self, len: usize) {
+        let n = self.dof;
+        self.t.truncate(len);
+        self.q.truncate(len * n);
+        self.qdot.truncate(len * n);
+        self.qddot.truncate(len * n);
+        self.reached.truncate(len);
+        self.desired.truncate(len);
+        self.position_error.truncate(len);
+        self.orientation_error.truncate(len);
+        self.sigma_min.truncate(len);
+        self.manipulability.truncate(len);
+        self.phase.truncate(len);
+        self.bounded.truncate(len);
+    }
+
     pub fn is_empty(&self) -> bool {
         self.t.is_empty()
     }
@@ -344,6 +376,22 @@ impl Trajectory {
     }
 }
 
+/// Jerk of joint `i` at sample `k` as the tracker checks it: (qddot_k − qddot_{k−1}) / dt with
+/// qddot_{−1} = 0 (the arm starts at rest), i.e. the second backward difference of the commanded
+/// velocities, unfiltered. `None` outside the samples.
+pub fn sample_jerk(traj: &Trajectory, k: usize, i: usize) -> Option<f64> {
+    let n = traj.dof;
+    if i >= n || k >= traj.len() || traj.qddot.len() != traj.len() * n {
+        return None;
+    }
+    let prev = if k == 0 {
+        0.0
+    } else {
+        traj.qddot[(k - 1) * n + i]
+    };
+    Some((traj.qddot[k * n + i] - prev) / traj.dt)
+}
+
 /// An extreme value and where it happened.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Extreme {
@@ -400,6 +448,8 @@ pub struct TrackSummary {
     pub max_joint_step: f64,
     pub peak_velocity: Option<JointExtreme>,
     pub peak_acceleration: Option<JointExtreme>,
+    /// Largest |jerk| / jerk limit ([`sample_jerk`]); None when no joint has a jerk limit.
+    pub peak_jerk: Option<JointExtreme>,
     /// Samples where the bounded QP step replaced the plain one.
     pub bounded_steps: usize,
 }
@@ -431,19 +481,99 @@ struct Stop {
     stretch: Option<f64>,
 }
 
+/// The peak use (|value| / limit, joint, time) of one rate limit.
+type Peak = (f64, usize, f64);
+
+trait MaxByRatio {
+    fn max_by_ratio(self, other: Self) -> Self;
+}
+
+impl MaxByRatio for Peak {
+    fn max_by_ratio(self, other: Peak) -> Peak {
+        if other.0 > self.0 {
+            other
+        } else {
+            self
+        }
+    }
+}
+
+/// What one commanded step asks of the joints.
+struct StepRates {
+    velocity: Peak,
+    acceleration: Peak,
+    jerk: Peak,
+    /// The signed jerk of the joint in `jerk`.
+    jerk_value: f64,
+    /// Largest |qdot_i| dt and its joint.
+    step: f64,
+    step_joint: usize,
+}
+
+/// The rates of the step `qdot` after (qdot_prev, qddot_prev) at time t; pushes its
+/// accelerations onto `qddot`. A joint without a jerk limit has `inv_jerk` 0 and never
+/// counts for jerk.
+fn step_rates(
+    bounds: &[JointBound],
+    qdot: &[f64],
+    qdot_prev: &[f64],
+    qddot_prev: &[f64],
+    dt: f64,
+    t: f64,
+    qddot: &mut Vec<f64>,
+) -> StepRates {
+    let inv_dt = 1.0 / dt;
+    let mut r = StepRates {
+        velocity: (0.0, 0, t),
+        acceleration: (0.0, 0, t),
+        jerk: (0.0, 0, t),
+        jerk_value: 0.0,
+        step: 0.0,
+        step_joint: 0,
+    };
+    for (i, b) in bounds.iter().enumerate() {
+        let qd = qdot[i];
+        let acc = (qd - qdot_prev[i]) * inv_dt;
+        qddot.push(acc);
+        r.velocity = r.velocity.max_by_ratio((qd.abs() * b.inv_velocity, i, t));
+        r.acceleration = r
+            .acceleration
+            .max_by_ratio((acc.abs() * b.inv_acceleration, i, t));
+        let jerk = (acc - qddot_prev[i]) * inv_dt;
+        if jerk.abs() * b.inv_jerk > r.jerk.0 {
+            r.jerk = (jerk.abs() * b.inv_jerk, i, t);
+            r.jerk_value = jerk;
+        }
+        if qd.abs() * dt > r.step {
+            r.step = qd.abs() * dt;
+            r.step_joint = i;
+        }
+    }
+    r
+}
+
 /// Per-phase record of what the plain step asked of the joints (sizes the time scaling).
 #[derive(Debug, Clone, Copy, Default)]
 struct PhaseDemand {
     bounded: usize,
     velocity_ratio: f64,
     acceleration_ratio: f64,
+    jerk_ratio: f64,
+    /// Largest jerk ratio of a commanded step over its limit (0: none was).
+    jerk_excess: f64,
 }
 
 impl PhaseDemand {
-    /// Velocity scales as 1/s and acceleration as 1/s^2 with the time scale s.
+    /// Velocity scales as 1/s, acceleration as 1/s^2 and jerk as 1/s^3 with the time scale s.
     fn stretch(&self) -> f64 {
-        (self.velocity_ratio * 1.05).max(self.acceleration_ratio.sqrt() * 1.05)
+        (self.velocity_ratio * 1.05)
+            .max(self.acceleration_ratio.sqrt() * 1.05)
+            .max(self.jerk_ratio.cbrt() * 1.05)
     }
+}
+
+fn stretch_for_jerk(ratio: f64) -> f64 {
+    ratio.cbrt() * 1.05
 }
 
 /// One joint's limits in the form the loop uses.
@@ -453,19 +583,24 @@ struct JointBound {
     upper: f64,
     velocity: f64,
     acceleration: f64,
+    /// `None`: the robot gives none for this joint (then `inv_jerk` is 0 and nothing is checked).
+    jerk: Option<f64>,
     inv_velocity: f64,
     inv_acceleration: f64,
+    inv_jerk: f64,
 }
 
-/// Extremes of the kept samples, gathered while tracking (sample index, and joint).
+/// Extremes of the kept samples, gathered while tracking (sample index; for the peak limit use
+/// (ratio, joint, time), which may be the stop after the last sample).
 #[derive(Debug, Clone, Copy)]
 struct RunStats {
     max_position_error: (f64, usize),
     max_orientation_error: (f64, usize),
     min_manipulability: (f64, usize),
     min_sigma: (f64, usize),
-    peak_velocity: (f64, usize, usize),
-    peak_acceleration: (f64, usize, usize),
+    peak_velocity: Peak,
+    peak_acceleration: Peak,
+    peak_jerk: Peak,
     max_step: f64,
     bounded: usize,
 }
@@ -477,8 +612,9 @@ impl Default for RunStats {
             max_orientation_error: (0.0, 0),
             min_manipulability: (f64::INFINITY, 0),
             min_sigma: (f64::INFINITY, 0),
-            peak_velocity: (0.0, 0, 0),
-            peak_acceleration: (0.0, 0, 0),
+            peak_velocity: (0.0, 0, 0.0),
+            peak_acceleration: (0.0, 0, 0.0),
+            peak_jerk: (0.0, 0, 0.0),
             max_step: 0.0,
             bounded: 0,
         }
@@ -492,9 +628,14 @@ struct Scratch {
     q: Vec<f64>,
     qdot: Vec<f64>,
     qdot_prev: Vec<f64>,
+    /// qddot of the last kept sample (0 before the first: the arm starts at rest).
+    qddot_prev: Vec<f64>,
     demand: Vec<PhaseDemand>,
     waypoints: Vec<(usize, usize)>,
     stats: RunStats,
+    /// The first sample of this run whose jerk broke a limit: the stop it makes, how many
+    /// samples were kept before it, and the statistics of those.
+    first_jerk: Option<(Stop, usize, RunStats)>,
 }
 
 /// Checks q0 and that every joint has the limits each sample is checked against; returns
@@ -536,8 +677,10 @@ fn joint_bounds(model: &RobotModel, q0: &[f64]) -> Result<Vec<JointBound>, Traje
             upper: l.upper,
             velocity,
             acceleration,
+            jerk: l.jerk,
             inv_velocity: 1.0 / velocity,
             inv_acceleration: 1.0 / acceleration,
+            inv_jerk: l.jerk.map_or(0.0, |j| 1.0 / j),
         });
     }
     Ok(out)
@@ -690,12 +833,35 @@ fn stretch_for(v: &Violation) -> f64 {
     match v.kind {
         LimitKind::Velocity => v.ratio * 1.05,
         LimitKind::Acceleration => v.ratio.sqrt() * 1.05,
+        LimitKind::Jerk => stretch_for_jerk(v.ratio),
         LimitKind::Position => 1.0,
     }
 }
 
-/// One run along the path as timed now; fills `traj` with the samples that passed.
+/// One run along the path as timed now; fills `traj` with the samples that passed. A jerk over
+/// the limit is the run's first failure when nothing failed before it: the samples from it on
+/// go, and the statistics are those of the samples kept.
 fn run_once<P: CartesianPath + ?Sized>(
+    model: &RobotModel,
+    q0: &[f64],
+    path: &P,
+    settings: &TrackSettings,
+    scratch: &mut Scratch,
+    traj: &mut Trajectory,
+) -> Result<Option<Stop>, TrajectoryError> {
+    let stop = run_samples(model, q0, path, settings, scratch, traj)?;
+    Ok(match scratch.first_jerk.take() {
+        None => stop,
+        Some((jerk_stop, kept, stats)) => {
+            traj.truncate(kept);
+            scratch.stats = stats;
+            Some(jerk_stop)
+        }
+    })
+}
+
+/// The loop of [`run_once`].
+fn run_samples<P: CartesianPath + ?Sized>(
     model: &RobotModel,
     q0: &[f64],
     path: &P,
@@ -715,20 +881,25 @@ fn run_once<P: CartesianPath + ?Sized>(
         q,
         qdot,
         qdot_prev,
+        qddot_prev,
         demand,
         waypoints,
         stats,
+        first_jerk,
     } = scratch;
     demand.clear();
     demand.resize(phases.len(), PhaseDemand::default());
     waypoint_indices(phases, dt, waypoints);
     *stats = RunStats::default();
+    *first_jerk = None;
     q.clear();
     q.extend_from_slice(q0);
     qdot.clear();
     qdot.resize(n, 0.0);
     qdot_prev.clear();
     qdot_prev.resize(n, 0.0);
+    qddot_prev.clear();
+    qddot_prev.resize(n, 0.0);
     // A fresh warm start per run, so that every run (and every plan) is the same computation.
     *ws = Workspace::new(model);
     let mut step_settings = settings.clik.clone();
@@ -818,18 +989,21 @@ fn run_once<P: CartesianPath + ?Sized>(
         let reached = ws.kin.base_T_tcp();
 
         // The plain step against every bound, and what it asks of the joints.
-        let (mut vr, mut ar, mut outside) = (0.0f64, 0.0f64, false);
+        let (mut vr, mut ar, mut jr, mut outside) = (0.0f64, 0.0f64, 0.0f64, false);
         for i in 0..n {
             let b = &bounds[i];
             let qd = qdot[i];
             let next = q[i] + qd * dt;
+            let acc = (qd - qdot_prev[i]) * inv_dt;
             vr = vr.max(qd.abs() * b.inv_velocity);
-            ar = ar.max((qd - qdot_prev[i]).abs() * inv_dt * b.inv_acceleration);
+            ar = ar.max(acc.abs() * b.inv_acceleration);
+            jr = jr.max((acc - qddot_prev[i]).abs() * inv_dt * b.inv_jerk);
             outside |= next > b.upper || next < b.lower;
         }
         let d = &mut demand[ph];
         d.velocity_ratio = d.velocity_ratio.max(vr);
         d.acceleration_ratio = d.acceleration_ratio.max(ar);
+        d.jerk_ratio = d.jerk_ratio.max(jr);
         let mut bounded = false;
         if vr > 1.0 || ar > 1.0 || outside {
             // Rare: the slow path with the exact comparisons and names.
@@ -887,39 +1061,49 @@ fn run_once<P: CartesianPath + ?Sized>(
             }
         }
 
-        // Keep the sample: record it and its extremes, then integrate.
+        // Keep the sample: record it and its extremes, then integrate. The step that will be
+        // commanded (plain or bounded) is checked for jerk here. The QP has no jerk bound, so a
+        // jerk over the limit marks the run as failed there, and tracking goes on to measure
+        // every phase's jerk demand (all of them are then slowed at once; jerk scales as 1/s^3);
+        // the samples from the first such one on are dropped when the run ends.
         let kept = traj.len();
-        let (mut step, mut step_joint) = (0.0f64, 0usize);
-        for i in 0..n {
-            let b = &bounds[i];
-            let qd = qdot[i];
-            let acc = (qd - qdot_prev[i]) * inv_dt;
-            traj.qddot.push(acc);
-            let v_ratio = qd.abs() * b.inv_velocity;
-            if v_ratio > stats.peak_velocity.0 {
-                stats.peak_velocity = (v_ratio, i, kept);
-            }
-            let a_ratio = acc.abs() * b.inv_acceleration;
-            if a_ratio > stats.peak_acceleration.0 {
-                stats.peak_acceleration = (a_ratio, i, kept);
-            }
-            if qd.abs() * dt > step {
-                step = qd.abs() * dt;
-                step_joint = i;
-            }
-        }
-        if step > settings.max_joint_step {
+        let r = step_rates(bounds, qdot, qdot_prev, qddot_prev, dt, t, &mut traj.qddot);
+        if r.step > settings.max_joint_step {
             traj.qddot.truncate(kept * n);
             let status = TrackStatus::Discontinuity {
                 phase,
                 t,
-                joint: model.joint_names[step_joint].clone(),
-                step,
+                joint: model.joint_names[r.step_joint].clone(),
+                step: r.step,
                 limit: settings.max_joint_step,
             };
-            return fail(status, ph, Some(step / settings.max_joint_step * 1.05));
+            return fail(status, ph, Some(r.step / settings.max_joint_step * 1.05));
         }
-        stats.max_step = stats.max_step.max(step);
+        if r.jerk.0 > 1.0 {
+            let d = &mut demand[ph];
+            d.jerk_excess = d.jerk_excess.max(r.jerk.0);
+            if first_jerk.is_none() {
+                let joint = r.jerk.1;
+                let status = TrackStatus::LimitViolation {
+                    phase,
+                    t,
+                    joint: model.joint_names[joint].clone(),
+                    kind: LimitKind::Jerk,
+                    value: r.jerk_value,
+                    limit: bounds[joint].jerk.unwrap_or(f64::INFINITY),
+                };
+                let stop = Stop {
+                    status,
+                    phase: ph,
+                    stretch: Some(stretch_for_jerk(r.jerk.0)),
+                };
+                *first_jerk = Some((stop, kept, *stats));
+            }
+        }
+        stats.peak_velocity = stats.peak_velocity.max_by_ratio(r.velocity);
+        stats.peak_acceleration = stats.peak_acceleration.max_by_ratio(r.acceleration);
+        stats.peak_jerk = stats.peak_jerk.max_by_ratio(r.jerk);
+        stats.max_step = stats.max_step.max(r.step);
         if ep > stats.max_position_error.0 {
             stats.max_position_error = (ep, kept);
         }
@@ -949,30 +1133,75 @@ fn run_once<P: CartesianPath + ?Sized>(
             q[i] += qdot[i] * dt;
         }
         qdot_prev.copy_from_slice(qdot);
+        qddot_prev.copy_from_slice(&traj.qddot[kept * n..]);
     }
-    // The arm stops after the last sample: that deceleration must be within the limits too.
-    if let Some(last) = traj.len().checked_sub(1) {
-        for (i, b) in bounds.iter().enumerate() {
-            let acc = -qdot_prev[i] * inv_dt;
-            if acc.abs() > b.acceleration {
-                let ph = phases.len() - 1;
-                let status = TrackStatus::LimitViolation {
-                    phase: phases[ph].phase,
-                    t: traj.t[last] + dt,
-                    joint: model.joint_names[i].clone(),
-                    kind: LimitKind::Acceleration,
-                    value: acc,
-                    limit: b.acceleration,
-                };
-                return Ok(Some(Stop {
-                    status,
-                    phase: ph,
-                    stretch: None,
-                }));
+    match traj.t.last() {
+        Some(&t_last) => Ok(check_stop(
+            model, bounds, qdot_prev, qddot_prev, t_last, dt, phases, stats,
+        )),
+        None => Ok(None),
+    }
+}
+
+/// The arm stops after the last sample (t_last): the commanded velocity drops to 0 at
+/// t_last + dt (acceleration −qdot_last / dt, jerk from the last sample's acceleration to that)
+/// and the acceleration back to 0 at t_last + 2 dt. Those must be within the limits too; they
+/// count in the peak use. Slowing down does not help here (the last velocity is the CLIK
+/// correction of the final error), so a violation fails the plan.
+#[allow(clippy::too_many_arguments)]
+fn check_stop(
+    model: &RobotModel,
+    bounds: &[JointBound],
+    qdot_last: &[f64],
+    qddot_last: &[f64],
+    t_last: f64,
+    dt: f64,
+    phases: &[PhaseSpan],
+    stats: &mut RunStats,
+) -> Option<Stop> {
+    let inv_dt = 1.0 / dt;
+    let ph = phases.len() - 1;
+    let violation = |i: usize, t: f64, kind: LimitKind, value: f64, limit: f64| Stop {
+        status: TrackStatus::LimitViolation {
+            phase: phases[ph].phase,
+            t,
+            joint: model.joint_names[i].clone(),
+            kind,
+            value,
+            limit,
+        },
+        phase: ph,
+        stretch: None,
+    };
+    for (i, b) in bounds.iter().enumerate() {
+        let acc = -qdot_last[i] * inv_dt;
+        if acc.abs() > b.acceleration {
+            return Some(violation(
+                i,
+                t_last + dt,
+                LimitKind::Acceleration,
+                acc,
+                b.acceleration,
+            ));
+        }
+        let a_ratio = acc.abs() * b.inv_acceleration;
+        if a_ratio > stats.peak_acceleration.0 {
+            stats.peak_acceleration = (a_ratio, i, t_last + dt);
+        }
+        for (t, jerk) in [
+            (t_last + dt, (acc - qddot_last[i]) * inv_dt),
+            (t_last + 2.0 * dt, -acc * inv_dt),
+        ] {
+            let j_ratio = jerk.abs() * b.inv_jerk;
+            if let Some(limit) = b.jerk.filter(|_| j_ratio > 1.0) {
+                return Some(violation(i, t, LimitKind::Jerk, jerk, limit));
+            }
+            if j_ratio > stats.peak_jerk.0 {
+                stats.peak_jerk = (j_ratio, i, t);
             }
         }
     }
-    Ok(None)
+    None
 }
 
 fn new_scratch(model: &RobotModel, bounds: Vec<JointBound>) -> Scratch {
@@ -983,9 +1212,11 @@ fn new_scratch(model: &RobotModel, bounds: Vec<JointBound>) -> Scratch {
         q: Vec::with_capacity(n),
         qdot: vec![0.0; n],
         qdot_prev: vec![0.0; n],
+        qddot_prev: vec![0.0; n],
         demand: Vec::new(),
         waypoints: Vec::new(),
         stats: RunStats::default(),
+        first_jerk: None,
     }
 }
 
@@ -1010,7 +1241,7 @@ pub fn track<P: CartesianPath + ?Sized>(
 }
 
 /// Tracks `path`; where a phase is too fast for the joints (a velocity/acceleration bound that
-/// the plain step would break, a tracking error, a jump), stretches that phase and re-tracks,
+/// the plain step would break, a jerk bound, a tracking error, a jump), stretches that phase and re-tracks,
 /// up to `max_time_scaling_iterations` times. `path` keeps the final timing.
 pub fn track_with_time_scaling<P: CartesianPath + ?Sized>(
     model: &RobotModel,
@@ -1054,6 +1285,17 @@ pub fn track_with_time_scaling<P: CartesianPath + ?Sized>(
                 status
             }
         };
+        // Every phase whose jerk broke a limit is slowed in the same round (the run went on
+        // past the first to measure them).
+        for (i, d) in scratch.demand.iter().enumerate() {
+            if d.jerk_excess > 1.0 {
+                let f = stretch_for_jerk(d.jerk_excess);
+                match stretch.iter_mut().find(|(p, _)| *p == i) {
+                    Some((_, g)) => *g = g.max(f),
+                    None => stretch.push((i, f)),
+                }
+            }
+        }
         if stretch.is_empty() || runs > settings.max_time_scaling_iterations {
             let summary = summarise(model, path, &traj, &scratch.stats, runs);
             return Ok(TrackResult {
@@ -1111,13 +1353,14 @@ fn summarise<P: CartesianPath + ?Sized>(
         t: if empty { 0.0 } else { traj.t[k] },
         phase: (!empty).then(|| traj.phase[k]),
     };
-    let named = |(ratio, i, k): (f64, usize, usize)| {
+    let named = |(ratio, i, t): (f64, usize, f64)| {
         (!empty).then(|| JointExtreme {
             ratio,
             joint: model.joint_names[i].clone(),
-            t: traj.t[k],
+            t,
         })
     };
+    let has_jerk_limits = model.limits.iter().any(|l| l.jerk.is_some());
     let mut waypoints = Vec::new();
     for p in phases {
         let k = tick_index(p.end / traj.dt);
@@ -1161,6 +1404,7 @@ fn summarise<P: CartesianPath + ?Sized>(
         max_joint_step: stats.max_step,
         peak_velocity: named(stats.peak_velocity),
         peak_acceleration: named(stats.peak_acceleration),
+        peak_jerk: named(stats.peak_jerk).filter(|_| has_jerk_limits),
         bounded_steps: stats.bounded,
     }
 }
