@@ -16,7 +16,7 @@ use crate::spatial::Pose;
 use nalgebra::{Unit, Vector3};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use toml::{Table, Value};
 
@@ -29,7 +29,19 @@ pub enum RobotSpec {
         path: PathBuf,
         base: String,
         tip: String,
+        /// What URDF cannot hold, by joint name (`[robot.joint_limits.NAME]`).
+        joint_limits: BTreeMap<String, JointRateLimits>,
     },
+}
+
+/// Acceleration and jerk limits of one joint of a URDF robot (`[robot.joint_limits.NAME]`):
+/// plan checks every sample against them. Rad/s² and rad/s³ (m/s², m/s³ for a prismatic
+/// joint); both must be positive and finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointRateLimits {
+    pub acceleration: f64,
+    /// Checked when given.
+    pub jerk: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -813,10 +825,14 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
         let urdf: Option<String> = s.opt(p, "urdf");
         let base: Option<String> = s.opt(p, "base");
         let tip: Option<String> = s.opt(p, "tip");
+        let joint_limits = parse_joint_limits(&mut s, p);
         robot = match (builtin, urdf) {
             (Some(name), None) => {
                 if base.is_some() || tip.is_some() {
                     p.push("robot.base, robot.tip: only for robot.urdf; built-in robots use base to flange".into());
+                }
+                if !joint_limits.is_empty() {
+                    p.push("robot.joint_limits: only for robot.urdf; built-in robots take theirs from robots/limits.toml".into());
                 }
                 Some(RobotSpec::Builtin { name })
             }
@@ -837,7 +853,12 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
                                 }
                             }
                         };
-                        resolved.map(|path| RobotSpec::Urdf { path, base, tip })
+                        resolved.map(|path| RobotSpec::Urdf {
+                            path,
+                            base,
+                            tip,
+                            joint_limits,
+                        })
                     }
                     _ => {
                         p.push("robot.base, robot.tip: a URDF needs the base and tip links of the chain".into());
@@ -1137,6 +1158,41 @@ fn parse(root: &Table, base_dir: Option<PathBuf>, p: &mut Vec<String>) -> Option
 
 /// The geometry keys of a shape table (`type` and its dimensions), read together as one tagged
 /// table; `other` are the table's other keys.
+/// `[robot.joint_limits.NAME]` tables: `acceleration` (required) and `jerk` (optional), each a
+/// positive finite number. Joint names are checked against the chain when the cell is built.
+fn parse_joint_limits(s: &mut Section, p: &mut Vec<String>) -> BTreeMap<String, JointRateLimits> {
+    let mut out = BTreeMap::new();
+    let Some(mut t) = s.table(p, "joint_limits", false) else {
+        return out;
+    };
+    let table = t.table;
+    for name in table.keys() {
+        let Some(mut j) = t.table(p, name, true) else {
+            continue;
+        };
+        let acceleration: Option<f64> = j.req(p, "acceleration");
+        let jerk: Option<f64> = j.opt(p, "jerk");
+        let path = j.path.clone();
+        j.finish(p);
+        let mut ok = true;
+        for (key, v) in [("acceleration", acceleration), ("jerk", jerk)] {
+            if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+                p.push(format!(
+                    "{path}.{key}: must be a positive finite number (rad/s^{}, or m/s^{} for a prismatic joint), got {v}",
+                    if key == "jerk" { 3 } else { 2 },
+                    if key == "jerk" { 3 } else { 2 },
+                ));
+                ok = false;
+            }
+        }
+        if let (Some(acceleration), true) = (acceleration, ok) {
+            out.insert(name.clone(), JointRateLimits { acceleration, jerk });
+        }
+    }
+    t.finish(p);
+    out
+}
+
 fn shape_keys(s: &mut Section, other: &[&str], p: &mut Vec<String>) -> Option<ShapeGeometry> {
     // Keys that are no geometry key of any shape are left unread, so `finish` names them.
     const GEOMETRY: [&str; 4] = ["type", "size", "radius", "length"];

@@ -9,8 +9,8 @@ pub mod pick;
 pub mod scene;
 
 pub use config::{
-    BinConfig, CameraConfig, CellConfig, CollisionConfig, ConfigProblems, Gripper, MotionConfig,
-    ObstacleConfig, RobotSpec, SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
+    BinConfig, CameraConfig, CellConfig, CollisionConfig, ConfigProblems, Gripper, JointRateLimits,
+    MotionConfig, ObstacleConfig, RobotSpec, SegmentLimits, ToolConfig, ViewPose, ViewPoseSpec,
 };
 pub use controller::{
     run_controller, Attempt, CellIo, ControllerError, ControllerSettings, Event, Execution,
@@ -98,21 +98,21 @@ impl Cell {
         Err(CellError::Unknown(arg.to_string()))
     }
 
+    /// Builds the robot, the perception setup and the view configurations; every problem found
+    /// is reported at once (the view poses only when the robot loaded).
     pub fn new(config: CellConfig) -> Result<Cell, CellError> {
         let fail = |problems: Vec<String>| CellError::Build {
             cell: config.name.clone(),
             problems,
         };
-        let robot = match &config.robot {
-            RobotSpec::Builtin { name } => BuiltinRobot::find(name)
-                .ok_or_else(|| fail(vec![format!("robot.builtin: unknown robot '{name}'")]))?
-                .load(),
-            RobotSpec::Urdf { path, base, tip } => RobotModel::from_urdf_file(path, base, tip),
-        }
-        .map_err(|e| fail(vec![format!("robot: {e}")]))?;
-        let robot = robot
-            .with_tcp(&config.tool.flange_T_tcp)
-            .map_err(|e| fail(vec![format!("tool.flange_T_tcp: {e}")]))?;
+        let mut problems = Vec::new();
+        let robot = match Self::load_robot(&config) {
+            Ok(r) => Some(r),
+            Err(p) => {
+                problems.push(p);
+                None
+            }
+        };
         let world_T_base = config.world_T_base;
         let up_base = world_T_base.rotation.inverse() * Vector3::z();
         let pc = &config.perception;
@@ -135,10 +135,16 @@ impl Cell {
             up_base,
         )
         .map_err(|e| match e {
-            crate::perception::PerceptionError::Setup { problems } => fail(problems),
-            other => fail(vec![other.to_string()]),
-        })?;
-        let mut problems = Vec::new();
+            crate::perception::PerceptionError::Setup { problems } => problems,
+            other => vec![other.to_string()],
+        });
+        let (robot, perception) = match (robot, perception) {
+            (Some(r), Ok(p)) => (r, p),
+            (_, p) => {
+                problems.extend(p.err().unwrap_or_default());
+                return Err(fail(problems));
+            }
+        };
         let mut view_configurations = Vec::new();
         let mut ws = Workspace::new(&robot);
         for (i, v) in config.view_poses.iter().enumerate() {
@@ -182,6 +188,39 @@ impl Cell {
             world_T_base,
             view_configurations,
         })
+    }
+
+    /// The configured robot with the tool's TCP, or the problem with its key path.
+    fn load_robot(config: &CellConfig) -> Result<RobotModel, String> {
+        let robot = match &config.robot {
+            RobotSpec::Builtin { name } => BuiltinRobot::find(name)
+                .ok_or_else(|| format!("robot.builtin: unknown robot '{name}'"))?
+                .load(),
+            RobotSpec::Urdf {
+                path, base, tip, ..
+            } => RobotModel::from_urdf_file(path, base, tip),
+        }
+        .map_err(|e| format!("robot: {e}"))?;
+        let mut robot = robot
+            .with_tcp(&config.tool.flange_T_tcp)
+            .map_err(|e| format!("tool.flange_T_tcp: {e}"))?;
+        if let RobotSpec::Urdf { joint_limits, .. } = &config.robot {
+            for (name, l) in joint_limits {
+                let i = robot
+                    .joint_names
+                    .iter()
+                    .position(|n| n == name)
+                    .ok_or_else(|| {
+                        format!(
+                            "robot.joint_limits.{name}: no joint '{name}' on the chain (joints: {})",
+                            robot.joint_names.join(", ")
+                        )
+                    })?;
+                robot.limits[i].acceleration = Some(l.acceleration);
+                robot.limits[i].jerk = l.jerk;
+            }
+        }
+        Ok(robot)
     }
 
     pub fn base_T_world(&self) -> Pose {

@@ -3,6 +3,7 @@
 
 mod args;
 mod calibrate;
+mod check;
 mod check_motion;
 mod kin;
 mod perception;
@@ -50,13 +51,15 @@ pub enum Command {
     Fk(kin::FkArgs),
     /// Inverse kinematics to one or many target poses.
     Ik(kin::IkArgs),
-    /// Validate a cell config (file or built-in name) and print a summary.
-    Check(perception::CheckArgs),
+    /// Validate a cell config (file or built-in name), build everything plan and sim build
+    /// from it, and print a summary; exit 2 with every problem when either would refuse it.
+    Check(check::CheckArgs),
     /// Perception input -> ranked grasp frames in the base frame, or a re-view request.
     Grasps(perception::GraspsArgs),
     /// Grasp estimation, motion planning and tracking: writes plan.json and trajectory.csv.
     Plan(plan::PlanArgs),
-    /// Collision check of an existing trajectory.csv against the cell; exit 1 on a collision.
+    /// Collision and joint-limit check of an existing trajectory.csv against the cell; exit 1 on a
+    /// collision or a limit broken.
     CheckMotion(check_motion::CheckMotionArgs),
     /// Closed-loop picking episodes against the simulated cell; writes report.json.
     Sim(sim::SimArgs),
@@ -90,7 +93,7 @@ pub fn run() -> ExitCode {
         Command::Robots => kin::robots(),
         Command::Fk(a) => kin::fk(&a),
         Command::Ik(a) => kin::ik(&a),
-        Command::Check(a) => perception::check(&a),
+        Command::Check(a) => check::check(&a),
         Command::Grasps(a) => perception::grasps(&a),
         Command::Plan(a) => plan::plan(&a),
         Command::CheckMotion(a) => check_motion::check_motion_cmd(&a),

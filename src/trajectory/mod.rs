@@ -62,7 +62,7 @@ pub enum TrajectoryError {
         segment: &'static str,
         limited_by: String,
     },
-    #[error("joint '{joint}' has no {what} limit; tracking checks every sample against it (add it to the URDF or the limits side file)")]
+    #[error("joint '{joint}' has no {what} limit; tracking checks every sample against it (velocity: the URDF's <limit velocity>; acceleration: robots/limits.toml for a built-in robot, [robot.joint_limits.JOINT] in a cell config)")]
     MissingJointLimit { joint: String, what: &'static str },
     #[error("q0 joint '{joint}' = {value} is outside its limits [{lower}, {upper}]")]
     StartOutsideLimits {
