@@ -180,7 +180,7 @@ impl Progress {
 
     fn show(&self) {
         self.bar.set_message(format!(
-            "sim: {} picks, {} of {} objects placed",
+            "sim: {} pick(s), {} of {} objects placed",
             self.picks.load(Ordering::Relaxed),
             self.placed.load(Ordering::Relaxed),
             self.objects

@@ -314,7 +314,7 @@ fn success_panel<DB: DrawingBackend>(
     let few = episodes.len() <= 20;
     chart.draw_series(episodes.iter().enumerate().filter_map(|(k, e)| {
         let (text, colour) = match e.rate() {
-            Some(r) if r == 0.0 => ("0 %", &style::LIMIT),
+            Some(0.0) => ("0 %", &style::LIMIT),
             None if few => ("no attempts", &style::MUTED),
             _ => return None,
         };
