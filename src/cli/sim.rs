@@ -9,7 +9,7 @@ use clap::Args;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
@@ -78,6 +78,27 @@ fn parse_shard(text: &str) -> Result<(usize, usize), CliError> {
         return Err(bad());
     }
     Ok((i, n))
+}
+
+/// `--placement`: the largest tilt of an object's top face from up (None: any).
+fn parse_placement(text: &str) -> Result<Option<f64>, CliError> {
+    match text {
+        "random" => Ok(None),
+        "upright" => Ok(Some(10f64.to_radians())),
+        other => Err(CliError::BadInput(format!(
+            "--placement: expected random or upright, got '{other}'"
+        ))),
+    }
+}
+
+fn parse_arm(text: &str) -> Result<ArmKind, CliError> {
+    match text {
+        "multibody" => Ok(ArmKind::Multibody),
+        "kinematic" => Ok(ArmKind::Kinematic),
+        other => Err(CliError::BadInput(format!(
+            "--arm: expected multibody or kinematic, got '{other}'"
+        ))),
+    }
 }
 
 fn parse_size(text: &str) -> Result<[u32; 2], CliError> {
@@ -209,6 +230,31 @@ impl Progress {
     }
 }
 
+/// Writes `report.json` into `dir` (created if missing) and, given the episodes, `report.svg`.
+fn write_report(
+    dir: &Path,
+    report: &Value,
+    plot: Option<&Vec<(usize, EpisodeReport)>>,
+) -> Result<(), CliError> {
+    let io = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| CliError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let path = dir.join("report.json");
+    let text = serde_json::to_string_pretty(report).map_err(|e| CliError::Output(e.to_string()))?;
+    std::fs::write(&path, text).map_err(io(&path))?;
+    eprintln!("wrote {}", path.display());
+    if let Some(reports) = plot {
+        let numbered: Vec<(usize, &EpisodeReport)> = reports.iter().map(|(k, r)| (*k, r)).collect();
+        let path = dir.join("report.svg");
+        crate::viz::write_report_svg(&path, &crate::viz::SimReportPlot::from_episodes(&numbered))
+            .map_err(|e| CliError::Output(e.to_string()))?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
     let cell = load_cell(&a.cell)?;
     let (shard_i, shard_n) = match &a.shard {
@@ -227,24 +273,8 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             a.hold_time
         )));
     }
-    let upright = match a.placement.as_str() {
-        "random" => None,
-        "upright" => Some(10f64.to_radians()),
-        other => {
-            return Err(CliError::BadInput(format!(
-                "--placement: expected random or upright, got '{other}'"
-            )))
-        }
-    };
-    let arm = match a.arm.as_str() {
-        "multibody" => ArmKind::Multibody,
-        "kinematic" => ArmKind::Kinematic,
-        other => {
-            return Err(CliError::BadInput(format!(
-                "--arm: expected multibody or kinematic, got '{other}'"
-            )))
-        }
-    };
+    let upright = parse_placement(&a.placement)?;
+    let arm = parse_arm(&a.arm)?;
     let faults = match &a.faults {
         Some(p) => FaultConfig::load(p).map_err(|e| CliError::BadInput(e.to_string()))?,
         None => FaultConfig::default(),
@@ -326,10 +356,6 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
         })
         .collect();
     if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).map_err(|e| CliError::Io {
-            path: dir.display().to_string(),
-            source: e,
-        })?;
         let report = json!({
             "cell": cell.config.name,
             "seed": a.seed,
@@ -339,23 +365,7 @@ pub fn sim(a: &SimArgs) -> Result<Outcome, CliError> {
             "episodes": episodes_json,
             "errors": errors,
         });
-        let path = dir.join("report.json");
-        let text =
-            serde_json::to_string_pretty(&report).map_err(|e| CliError::Output(e.to_string()))?;
-        std::fs::write(&path, text).map_err(|e| CliError::Io {
-            path: path.display().to_string(),
-            source: e,
-        })?;
-        eprintln!("wrote {}", path.display());
-        if !a.no_plots {
-            let numbered: Vec<(usize, &EpisodeReport)> =
-                reports.iter().map(|(k, r)| (*k, r)).collect();
-            let plot = crate::viz::SimReportPlot::from_episodes(&numbered);
-            let path = dir.join("report.svg");
-            crate::viz::write_report_svg(&path, &plot)
-                .map_err(|e| CliError::Output(e.to_string()))?;
-            eprintln!("wrote {}", path.display());
-        }
+        write_report(dir, &report, (!a.no_plots).then_some(&reports))?;
     }
     eprintln!("{}", total_line(&cell.config.name, &total));
     emit(&json!({"cell": cell.config.name, "total": total_json, "errors": errors}))?;
