@@ -37,11 +37,11 @@ pub struct RobotArgs {
     #[arg(long)]
     pub base: Option<String>,
     /// Tip link: for a URDF file, the end of the chain; for a built-in robot, the link on its
-    /// base → flange chain to report (default: the flange).
+    /// base → flange chain that fk reports and ik places (default: the flange).
     #[arg(long)]
     pub tip: Option<String>,
     /// Tool centre point offset from the flange, "x,y,z,qx,qy,qz,qw".
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub tcp: Option<String>,
 }
 
@@ -49,6 +49,16 @@ pub struct RobotArgs {
 pub struct LoadedRobot {
     pub model: RobotModel,
     pub report_link: Option<usize>,
+}
+
+/// What `ik` solves with: the whole robot, and the chain from its base to the link IK places
+/// (`--tip` of a built-in robot; otherwise the whole robot, up to its TCP).
+pub struct IkRobot {
+    pub model: RobotModel,
+    /// Base → tip chain; its joints are the first `chain.dof()` joints of `model`.
+    pub chain: RobotModel,
+    /// Index in `model.links` of the tip link, when `--tip` chose one.
+    pub tip_link: Option<usize>,
 }
 
 impl RobotArgs {
@@ -109,6 +119,42 @@ impl RobotArgs {
         }
         Ok(LoadedRobot { model, report_link })
     }
+
+    /// The robot for `ik`: with `--tip LINK` on a built-in robot, IK places that link (the
+    /// chain base → LINK is solved; the joints after it do not move it).
+    pub fn load_for_ik(&self) -> Result<IkRobot, CliError> {
+        let LoadedRobot { model, report_link } = self.load()?;
+        let Some(li) = report_link else {
+            let chain = model.clone();
+            return Ok(IkRobot {
+                model,
+                chain,
+                tip_link: None,
+            });
+        };
+        let tip = model.links[li].name.clone();
+        let builtin = BuiltinRobot::find(&model.name).ok_or_else(|| {
+            CliError::BadInput(format!(
+                "--tip '{tip}': '{}' is not a built-in robot",
+                model.name
+            ))
+        })?;
+        let chain = builtin
+            .load_chain(builtin.base, &tip)
+            .map_err(|e| CliError::BadInput(format!("--tip '{tip}': no joint moves it ({e})")))?;
+        if chain.joint_names[..] != model.joint_names[..chain.dof()] {
+            return Err(CliError::BadInput(format!(
+                "--tip '{tip}': the chain to it ({}) is not the start of the robot's ({})",
+                chain.joint_names.join(", "),
+                model.joint_names.join(", ")
+            )));
+        }
+        Ok(IkRobot {
+            model,
+            chain,
+            tip_link: Some(li),
+        })
+    }
 }
 
 /// Non-empty, non-comment lines of a batch file, with their 1-based line numbers.
@@ -125,16 +171,17 @@ pub fn batch_lines(path: &str) -> Result<Vec<(usize, String)>, CliError> {
         .collect())
 }
 
-/// Parses every line with `parse`, collecting all problems before failing.
+/// Parses every line with `parse`, collecting all problems before failing; each item comes with
+/// its 1-based line number in the file.
 pub fn parse_batch<T>(
     path: &str,
     parse: impl Fn(&str) -> Result<T, CliError>,
-) -> Result<Vec<T>, CliError> {
+) -> Result<Vec<(usize, T)>, CliError> {
     let mut items = Vec::new();
     let mut problems = Vec::new();
     for (line, text) in batch_lines(path)? {
         match parse(&text) {
-            Ok(v) => items.push(v),
+            Ok(v) => items.push((line, v)),
             Err(e) => problems.push(format!("{path}:{line}: {e}")),
         }
     }

@@ -14,8 +14,13 @@ use std::time::Instant;
 pub struct FkArgs {
     #[command(flatten)]
     pub robot: RobotArgs,
-    /// Joint values "q1,...,qn" (rad or m).
-    #[arg(long, conflicts_with = "q_file", required_unless_present = "q_file")]
+    /// Joint values "q1,...,qn" (rad or m; may start with a minus sign).
+    #[arg(
+        long,
+        conflicts_with = "q_file",
+        required_unless_present = "q_file",
+        allow_hyphen_values = true
+    )]
     pub q: Option<String>,
     /// One comma-separated configuration per line; prints one JSON object per line.
     #[arg(long)]
@@ -26,18 +31,19 @@ pub struct FkArgs {
 pub struct IkArgs {
     #[command(flatten)]
     pub robot: RobotArgs,
-    /// Target TCP pose in the base frame, "x,y,z,qx,qy,qz,qw".
+    /// Target pose in the base frame, "x,y,z,qx,qy,qz,qw": of the TCP, or of the --tip link.
     #[arg(
         long,
         conflicts_with = "target_file",
-        required_unless_present = "target_file"
+        required_unless_present = "target_file",
+        allow_hyphen_values = true
     )]
     pub target: Option<String>,
     /// One target per line; prints one JSON object per line.
     #[arg(long)]
     pub target_file: Option<String>,
-    /// Initial joint values (default: the middle of the joint ranges).
-    #[arg(long)]
+    /// Initial joint values of the whole robot (default: the middle of the joint ranges).
+    #[arg(long, allow_hyphen_values = true)]
     pub seed: Option<String>,
 }
 
@@ -84,12 +90,15 @@ pub fn fk(a: &FkArgs) -> Result<Outcome, CliError> {
     let loaded = a.robot.load()?;
     let model = &loaded.model;
     let configs = match (&a.q, &a.q_file) {
-        (Some(q), _) => vec![parse_floats("--q", q)?],
+        (Some(q), _) => vec![(None, parse_floats("--q", q)?)],
         (None, Some(path)) => parse_batch(path, |l| {
             let q = parse_floats("configuration", l)?;
             check_q(model, &q)?;
             Ok(q)
-        })?,
+        })?
+        .into_iter()
+        .map(|(line, q)| (Some(line), q))
+        .collect(),
         (None, None) => return Err(CliError::BadInput("give --q or --q-file".into())),
     };
     let mut data = Data::new(model);
@@ -98,7 +107,7 @@ pub fn fk(a: &FkArgs) -> Result<Outcome, CliError> {
         None if a.robot.tcp.is_some() => "tcp".to_string(),
         None => model.tip.clone(),
     };
-    for q in &configs {
+    for (index, (line, q)) in configs.iter().enumerate() {
         check_q(model, q)?;
         if let Some((i, v)) = model.first_limit_violation(q) {
             eprintln!(
@@ -118,34 +127,32 @@ pub fn fk(a: &FkArgs) -> Result<Outcome, CliError> {
             .map(|r| jac.row(r).iter().copied().collect())
             .collect();
         let (position, quaternion) = pose_json(&pose);
-        emit(
-            &json!({"robot": model.name, "base": model.base, "tip": tip_name, "q": q,
+        emit(&json!({"index": index, "line": line,
+                     "robot": model.name, "base": model.base, "tip": tip_name, "q": q,
                      "within_limits": model.within_limits(q),
-                     "position": position, "quaternion_xyzw": quaternion, "jacobian": rows}),
-        )?;
+                     "position": position, "quaternion_xyzw": quaternion, "jacobian": rows}))?;
     }
     Ok(Outcome::Ok)
 }
 
 pub fn ik(a: &IkArgs) -> Result<Outcome, CliError> {
-    let loaded = a.robot.load()?;
-    if loaded.report_link.is_some() {
-        return Err(CliError::BadInput(
-            "--tip selects a reporting link for fk; ik solves for the flange or --tcp".into(),
-        ));
-    }
-    let model = &loaded.model;
+    let robot = a.robot.load_for_ik()?;
+    let (model, chain) = (&robot.model, &robot.chain);
     let parse_target = |text: &str| -> Result<Pose, CliError> {
         Ok(pose_from_xyz_xyzw(
             "target",
             &parse_floats("target", text)?,
         )?)
     };
-    let targets = match (&a.target, &a.target_file) {
-        (Some(t), _) => vec![parse_target(t)?],
-        (None, Some(path)) => parse_batch(path, parse_target)?,
+    let targets: Vec<(Option<usize>, Pose)> = match (&a.target, &a.target_file) {
+        (Some(t), _) => vec![(None, parse_target(t)?)],
+        (None, Some(path)) => parse_batch(path, parse_target)?
+            .into_iter()
+            .map(|(line, p)| (Some(line), p))
+            .collect(),
         (None, None) => return Err(CliError::BadInput("give --target or --target-file".into())),
     };
+    // The seed is a configuration of the whole robot, as for fk --tip.
     let seed = match &a.seed {
         Some(s) => {
             let q = parse_floats("--seed", s)?;
@@ -160,25 +167,46 @@ pub fn ik(a: &IkArgs) -> Result<Outcome, CliError> {
         }
         None => model.mid_configuration(),
     };
+    let k = chain.dof();
+    let tip_name = match robot.tip_link {
+        Some(i) => model.links[i].name.clone(),
+        None if a.robot.tcp.is_some() => "tcp".to_string(),
+        None => model.tip.clone(),
+    };
     let settings = IkSettings::default();
-    let mut ws = Workspace::new(model);
+    let mut ws = Workspace::new(chain);
+    let mut data = Data::new(model);
     let mut all_ok = true;
     let pb = progress(targets.len(), "ik");
-    for target in &targets {
+    for (index, (line, target)) in targets.iter().enumerate() {
         let t0 = Instant::now();
-        let r = solve_ik(model, &mut ws, target, &seed, &settings)?;
+        let r = solve_ik(chain, &mut ws, target, &seed[..k], &settings)?;
         let time_us = t0.elapsed().as_secs_f64() * 1e6;
-        // Report the reached pose from an independent FK of the returned q.
-        let reached = forward_kinematics(model, &mut ws.kin, &r.q)?.to_pose();
+        // The whole configuration: the solved chain, then the seed (clamped, as the warning
+        // says) for the joints past the tip, which do not move it.
+        let mut q = r.q.clone();
+        q.extend(
+            seed[k..]
+                .iter()
+                .zip(&model.limits[k..])
+                .map(|(v, l)| v.clamp(l.lower, l.upper)),
+        );
+        // Report the reached pose from an independent FK of the returned q on the whole robot.
+        let reached = match robot.tip_link {
+            Some(i) => {
+                jacobian(model, &mut data, &q)?;
+                base_T_link_at(model, &data, i)
+            }
+            None => forward_kinematics(model, &mut data, &q)?.to_pose(),
+        };
         let (position, quaternion) = pose_json(&reached);
         all_ok &= r.success();
-        emit(
-            &json!({"success": r.success(), "status": r.status, "q": r.q,
+        emit(&json!({"index": index, "line": line, "tip": tip_name,
+                     "success": r.success(), "status": r.status, "q": q,
                      "position_error_m": r.position_error_m,
                      "orientation_error_rad": r.orientation_error_rad,
                      "iterations": r.iterations, "restarts": r.restarts, "time_us": time_us,
-                     "reached": {"position": position, "quaternion_xyzw": quaternion}}),
-        )?;
+                     "reached": {"position": position, "quaternion_xyzw": quaternion}}))?;
         pb.inc(1);
     }
     pb.finish_and_clear();
