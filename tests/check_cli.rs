@@ -113,7 +113,9 @@ fn plan(cell: &str, out: &Path) -> i32 {
         "--cell",
         cell,
         "--perception",
-        "tests/data/perception/panda_auto_parts.json",
+        // One part with no neighbours: it plans (in the full example every planned grasp of
+        // the best part lifts it into its neighbour, so nothing plans there).
+        "tests/data/perception/panda_auto_parts_readme.json",
         "--out",
         out.to_str().unwrap(),
         "--no-plots",
