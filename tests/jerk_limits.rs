@@ -331,7 +331,7 @@ fn plan_json_reports_the_jerk_limits_and_their_peak_use_and_check_motion_checks_
         "--cell",
         "panda_auto_parts",
         "--perception",
-        "tests/data/perception/panda_auto_parts.json",
+        "tests/data/perception/panda_auto_parts_readme.json",
         "--out",
         out_s,
         "--no-plots",
