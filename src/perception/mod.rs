@@ -59,24 +59,54 @@ pub struct ObjectEstimate {
     pub free_axis_cam: Option<Vector3<f64>>,
 }
 
-/// Why an estimator gave nothing. `lacks_data` failures can be cured by looking again.
+/// The kind of an estimator's failure: whether looking again may cure it, and otherwise the
+/// object's rejection code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailureKind {
+    /// Too few keypoints or depth points: a re-view may cure it.
+    LacksData,
+    /// The keypoints do not agree with the model (`inconsistent_keypoints`).
+    InconsistentKeypoints,
+    /// The depth points the estimator fits a plane to are not one surface, or not the one the
+    /// keypoints lie on (`poor_surface_fit`).
+    PoorSurfaceFit,
+}
+
+impl FailureKind {
+    /// The rejection code of an object whose estimate failed this way (without a re-view).
+    pub fn code(&self) -> &'static str {
+        match self {
+            FailureKind::LacksData => "insufficient_data",
+            FailureKind::InconsistentKeypoints => "inconsistent_keypoints",
+            FailureKind::PoorSurfaceFit => "poor_surface_fit",
+        }
+    }
+}
+
+/// Why an estimator gave nothing. `LacksData` failures can be cured by looking again.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimateFailure {
     pub reason: String,
-    pub lacks_data: bool,
+    pub kind: FailureKind,
 }
 
 impl EstimateFailure {
     pub fn lacks_data(reason: String) -> EstimateFailure {
         EstimateFailure {
             reason,
-            lacks_data: true,
+            kind: FailureKind::LacksData,
         }
     }
     pub fn inconsistent(reason: String) -> EstimateFailure {
         EstimateFailure {
             reason,
-            lacks_data: false,
+            kind: FailureKind::InconsistentKeypoints,
+        }
+    }
+    pub fn poor_surface_fit(reason: String) -> EstimateFailure {
+        EstimateFailure {
+            reason,
+            kind: FailureKind::PoorSurfaceFit,
         }
     }
 }
@@ -437,10 +467,9 @@ pub fn estimate_grasps(
                         lookup_notes.join("; ")
                     );
                 }
-                if f.lacks_data {
-                    Outcome::NeedsReview { reason, centre_cam }
-                } else {
-                    Outcome::Rejected("inconsistent_keypoints", reason)
+                match f.kind {
+                    FailureKind::LacksData => Outcome::NeedsReview { reason, centre_cam },
+                    kind => Outcome::Rejected(kind.code(), reason),
                 }
             }
             Ok(est) => {

@@ -79,8 +79,8 @@ pub struct Rejection {
     pub object_id: u64,
     pub class: String,
     /// Machine-readable: wrong_class, low_score, incomplete_mask, mask_too_large,
-    /// insufficient_data, inconsistent_keypoints, no_approachable_grasp, review_exhausted,
-    /// cannot_review.
+    /// insufficient_data, inconsistent_keypoints, poor_surface_fit, no_approachable_grasp,
+    /// review_exhausted, cannot_review.
     pub code: &'static str,
     pub reason: String,
 }
