@@ -7,6 +7,8 @@
 use super::camera::PinholeCamera;
 use super::PerceptionError;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -366,7 +368,10 @@ pub fn fit_plane(points: &[Vector3<f64>]) -> Option<Plane> {
 }
 
 /// Fits a plane, then refits without the points farther than `k` robust sigmas (MAD) or
-/// `floor`, whichever is larger; repeats a few times. Robust to stray pixels of other surfaces.
+/// `floor`, whichever is larger; repeats a few times. Robust to a few stray pixels of other
+/// surfaces, not to a large share of them: its start plane is the least-squares plane of all
+/// points, and when that plane is tilted the MAD gate keeps every point (see
+/// [`prefer_msac`]).
 pub fn fit_plane_robust(points: &[Vector3<f64>], floor: f64, k: f64) -> Option<Plane> {
     let mut inliers: Vec<Vector3<f64>> = points.to_vec();
     let mut plane = fit_plane(&inliers)?;
@@ -389,6 +394,88 @@ pub fn fit_plane_robust(points: &[Vector3<f64>], floor: f64, k: f64) -> Option<P
         plane = fit_plane(&inliers)?;
     }
     Some(plane)
+}
+
+/// Random triples tried by [`fit_plane_msac`]: with half of the points on other surfaces a
+/// triple lies on the plane with probability 1/8, so all 200 miss it with probability < 1e-11.
+const PLANE_SAMPLES: usize = 200;
+/// Fixed seed of those triples: the same points always give the same plane.
+const PLANE_SEED: u64 = 0x0005_eed0_00f9_1a4e;
+
+fn median_in_place(v: &mut [f64]) -> f64 {
+    let h = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(h, f64::total_cmp);
+    *m
+}
+
+/// A robust plane: of seeded random triples of the points, the plane with the least truncated
+/// squared distances `sum min(d², floor²)` (MSAC: the most points within `floor`, the closest
+/// first); the least-squares plane of those within `floor` of it; and the least-squares plane
+/// of the points within `max(k σ, floor)` of that one. σ is the robust scale (1.4826 MAD) of
+/// the consensus only, so that the points of another surface (a height step, a neighbour)
+/// cannot widen the gate, as they do when the start is the least-squares plane of all points.
+/// `count` and `rms` are those of the final inliers. None below 3 points, or when no triple
+/// spans a plane.
+pub fn fit_plane_msac(points: &[Vector3<f64>], floor: f64, k: f64) -> Option<Plane> {
+    let n = points.len();
+    if n < 3 {
+        return None;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(PLANE_SEED);
+    let cap = floor * floor;
+    let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
+    for _ in 0..PLANE_SAMPLES {
+        let (i, j, l) = (
+            rng.random_range(0..n),
+            rng.random_range(0..n),
+            rng.random_range(0..n),
+        );
+        if i == j || j == l || i == l {
+            continue;
+        }
+        let (a, b) = (points[j] - points[i], points[l] - points[i]);
+        let c = a.cross(&b);
+        // Nearly collinear triples give no direction worth scoring.
+        if c.norm() <= 1e-6 * a.norm() * b.norm() {
+            continue;
+        }
+        let normal = c.normalize();
+        let cost: f64 = points
+            .iter()
+            .map(|p| (p - points[i]).dot(&normal).powi(2).min(cap))
+            .sum();
+        if best.is_none_or(|(b, _, _)| cost < b) {
+            best = Some((cost, points[i], normal));
+        }
+    }
+    let (_, origin, normal) = best?;
+    let select = |keep: &dyn Fn(&Vector3<f64>) -> bool| -> Vec<Vector3<f64>> {
+        points.iter().filter(|p| keep(p)).copied().collect()
+    };
+    // The consensus refitted, then widened once to k σ of that fit: a refit loop would let
+    // a few points of a step a few σ away tilt the plane towards it, take in more, and so on.
+    let consensus = select(&|p| (p - origin).dot(&normal).abs() <= floor);
+    let first = fit_plane(&consensus)?;
+    let mut d: Vec<f64> = consensus.iter().map(|p| first.distance(p).abs()).collect();
+    let gate = (k * 1.4826 * median_in_place(&mut d)).max(floor);
+    let inliers = select(&|p| first.distance(p).abs() <= gate);
+    fit_plane(&inliers).or(Some(first))
+}
+
+/// The MSAC plane replaces the plain one when its inliers' rms is below this share of the plain
+/// plane's. Measured on clean synthetic bobbins, 80 scenes: 0.92-1.0 at 1 mm of depth noise,
+/// 0.80-1.0 at 2 mm (the curved patch's rim); with a neighbour in the cloud 0.67-0.75.
+const ROBUST_RMS_SHARE: f64 = 0.8;
+
+/// `plain` (a fit of all of `points`), unless the MSAC plane of the same points
+/// ([`fit_plane_msac`] with `floor` and `k`) fits its inliers markedly better: then part of the
+/// points lie on another surface (a height step, a neighbour) and pulled `plain` off. A clean
+/// cloud keeps `plain` exactly, so what the estimators give on it does not change.
+pub fn prefer_msac(points: &[Vector3<f64>], plain: Plane, floor: f64, k: f64) -> Plane {
+    match fit_plane_msac(points, floor, k) {
+        Some(robust) if robust.rms < ROBUST_RMS_SHARE * plain.rms => robust,
+        _ => plain,
+    }
 }
 
 /// A depth image together with the camera it was taken with and the colour → depth pixel map.
