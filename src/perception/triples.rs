@@ -7,7 +7,11 @@
 //! in the camera, `cam_T_triple`, and compose `cam_T_grasp = cam_T_triple * triple_T_grasp`.
 //! Beyond the paper: every visible triple proposes a pose and the one most keypoints agree with
 //! wins (a deterministic, exhaustive RANSAC), then with 4 or more agreeing keypoints the pose is
-//! refined by a rigid least-squares (Kabsch) fit and the RMS residual is reported.
+//! refined by a rigid least-squares (Kabsch) fit and the RMS residual is reported. Of proposals
+//! that as many keypoints agree with, the one keeping fewer *suspects* wins, then the one with
+//! the lower residual: a suspect is a keypoint whose depth disagrees with the surface the other
+//! keypoints fix (a depth lookup on an occluder), and a proposal can only keep it by tilting
+//! the pose, which the residual shows.
 
 use super::model::{frame_from_axes, ObjectModel};
 use super::{EstimateFailure, ObjectEstimate};
@@ -189,6 +193,54 @@ fn rms(
     (s / idx.len() as f64).sqrt()
 }
 
+/// A keypoint is a suspect when its depth disagrees with the others' by more than this many
+/// inlier thresholds. The fit of five noisy keypoints predicts the sixth's depth to within a
+/// few millimetres only: at 1.4 px and 2 mm of noise, up to 10 mm for the seed cell's part
+/// (over 1200 cases), against 13-15 mm for a depth 21.6 mm off that a tilted pose accommodates.
+const SUSPECT_FACTOR: f64 = 1.5;
+
+/// For each keypoint of `set`: how far (m) its measured point lies, along its camera ray, from
+/// where the rigid fit of the other keypoints of `set` puts it. A depth lookup that lands on an
+/// occluder or on the background moves a point along its ray, pixel noise moves it across.
+/// Empty below 6 keypoints: a fit of 4 noisy keypoints predicts the fifth's depth too loosely
+/// to judge it (at 1.4 px and 2 mm of noise, up to 14 mm off for the seed cell's part).
+fn depth_disagreement(
+    model: &[Vector3<f64>],
+    pts: &[Option<Vector3<f64>>],
+    set: &[usize],
+) -> Vec<(usize, f64)> {
+    if set.len() < 6 {
+        return Vec::new();
+    }
+    let mut out = Vec::with_capacity(set.len());
+    for &i in set {
+        let Some(p) = pts[i] else { continue };
+        let others: Vec<usize> = set.iter().copied().filter(|&j| j != i).collect();
+        let mp: Vec<Vector3<f64>> = others.iter().map(|&j| model[j]).collect();
+        let pp: Vec<Vector3<f64>> = others.iter().map(|&j| pts[j].unwrap_or_default()).collect();
+        let (Some(fit), Some(ray)) = (fit_rigid(&mp, &pp), p.try_normalize(1e-12)) else {
+            continue;
+        };
+        let predicted = (fit * nalgebra::Point3::from(model[i])).coords;
+        out.push((i, (p - predicted).dot(&ray).abs()));
+    }
+    out
+}
+
+/// The keypoint of `set` whose depth disagrees most with the others', if by more than `thr`.
+fn worst_suspect(
+    model: &[Vector3<f64>],
+    pts: &[Option<Vector3<f64>>],
+    set: &[usize],
+    thr: f64,
+) -> Option<usize> {
+    depth_disagreement(model, pts, set)
+        .into_iter()
+        .filter(|(_, d)| *d > thr)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
 fn inliers(
     cam_T_object: &Pose,
     model: &[Vector3<f64>],
@@ -206,6 +258,109 @@ fn inliers(
             })
         })
         .collect()
+}
+
+/// The proposal of a visible triple that most keypoints agree with.
+struct Consensus {
+    entry: usize,
+    inliers: Vec<usize>,
+    cam_T_triple: Pose,
+    cam_T_object: Pose,
+}
+
+/// Every usable visible triple proposes a pose; keep the one with most agreeing keypoints,
+/// then the fewest suspects among them, then the lowest residual, then the best-conditioned.
+fn consensus(
+    table: &TripleTable,
+    m: &[Vector3<f64>],
+    points_cam: &[Option<Vector3<f64>>],
+    visible: &[usize],
+    s: &TriplesSettings,
+) -> Option<Consensus> {
+    let is_vis = |i: usize| points_cam.get(i).is_some_and(|p| p.is_some());
+    let suspects: Vec<usize> = depth_disagreement(m, points_cam, visible)
+        .into_iter()
+        .filter(|(_, d)| *d > SUSPECT_FACTOR * s.inlier_threshold)
+        .map(|(i, _)| i)
+        .collect();
+    let suspects_in = |inl: &[usize]| inl.iter().filter(|i| suspects.contains(i)).count();
+    let mut best: Option<(Consensus, f64)> = None;
+    for (entry, e) in table.entries.iter().enumerate() {
+        if !e.indices.iter().all(|&i| is_vis(i)) || e.min_altitude < s.min_triangle_altitude {
+            continue;
+        }
+        let p = e.indices.map(|i| points_cam[i].unwrap_or_default());
+        let Some(cam_T_triple) = triple_frame(&p[0], &p[1], &p[2]) else {
+            continue;
+        };
+        let cam_T_object = cam_T_triple * e.object_T_triple.inverse();
+        let inl = inliers(&cam_T_object, m, points_cam, visible, s.inlier_threshold);
+        let err = rms(&cam_T_object, m, points_cam, &inl);
+        let better = best.as_ref().is_none_or(|(b, b_err)| {
+            inl.len()
+                .cmp(&b.inliers.len())
+                .then_with(|| suspects_in(&b.inliers).cmp(&suspects_in(&inl)))
+                .then_with(|| b_err.total_cmp(&err))
+                .then_with(|| {
+                    e.min_altitude
+                        .total_cmp(&table.entries[b.entry].min_altitude)
+                })
+                == std::cmp::Ordering::Greater
+        });
+        if better {
+            let c = Consensus {
+                entry,
+                inliers: inl,
+                cam_T_triple,
+                cam_T_object,
+            };
+            best = Some((c, err));
+        }
+    }
+    best.map(|(c, _)| c)
+}
+
+/// Rigid least-squares refits from the consensus `used`, re-selecting the inliers each time. A
+/// suspect the fit accommodates (its depth off the others' surface, yet within the threshold
+/// of a pose it tilts) is dropped for good while 5 keypoints remain.
+fn refine(
+    m: &[Vector3<f64>],
+    points_cam: &[Option<Vector3<f64>>],
+    visible: &[usize],
+    mut used: Vec<usize>,
+    mut pose: Pose,
+    thr: f64,
+) -> (Pose, Vec<usize>) {
+    let fit = |set: &[usize]| {
+        let mp: Vec<Vector3<f64>> = set.iter().map(|&i| m[i]).collect();
+        let pp: Vec<Vector3<f64>> = set
+            .iter()
+            .map(|&i| points_cam[i].unwrap_or_default())
+            .collect();
+        fit_rigid(&mp, &pp)
+    };
+    let mut dropped: Vec<usize> = Vec::new();
+    for _ in 0..(3 + visible.len()) {
+        let Some(f) = fit(&used) else {
+            break;
+        };
+        pose = f;
+        if let Some(w) = worst_suspect(m, points_cam, &used, SUSPECT_FACTOR * thr) {
+            let without: Vec<usize> = used.iter().copied().filter(|&i| i != w).collect();
+            if fit(&without).is_some() {
+                dropped.push(w);
+                used = without;
+                continue;
+            }
+        }
+        let mut next = inliers(&pose, m, points_cam, visible, thr);
+        next.retain(|i| !dropped.contains(i));
+        if next == used || next.len() < 4 {
+            break;
+        }
+        used = next;
+    }
+    (pose, used)
 }
 
 /// Algorithm 2 with the robust least-squares extension. `points_cam[k]` is the measured 3D
@@ -226,36 +381,13 @@ pub fn estimate(
             visible.len()
         )));
     }
-    let is_vis = |i: usize| points_cam.get(i).is_some_and(|p| p.is_some());
-    // Every usable visible triple proposes a pose; keep the one with most agreeing keypoints.
-    let mut best: Option<(usize, Vec<usize>, f64, Pose, Pose)> = None;
-    for (e_idx, e) in table.entries.iter().enumerate() {
-        if !e.indices.iter().all(|&i| is_vis(i)) || e.min_altitude < s.min_triangle_altitude {
-            continue;
-        }
-        let p = e.indices.map(|i| points_cam[i].unwrap_or_default());
-        let Some(cam_T_triple) = triple_frame(&p[0], &p[1], &p[2]) else {
-            continue;
-        };
-        let cam_T_object = cam_T_triple * e.object_T_triple.inverse();
-        let inl = inliers(&cam_T_object, &m, points_cam, &visible, s.inlier_threshold);
-        let err = rms(&cam_T_object, &m, points_cam, &inl);
-        let better = match &best {
-            None => true,
-            Some((b_idx, b_inl, b_err, _, _)) => {
-                inl.len() > b_inl.len()
-                    || (inl.len() == b_inl.len()
-                        && (e.min_altitude > table.entries[*b_idx].min_altitude + 1e-9
-                            || ((e.min_altitude - table.entries[*b_idx].min_altitude).abs()
-                                <= 1e-9
-                                && err < *b_err)))
-            }
-        };
-        if better {
-            best = Some((e_idx, inl, err, cam_T_triple, cam_T_object));
-        }
-    }
-    let Some((e_idx, inl, _err, cam_T_triple, cam_T_object)) = best else {
+    let Some(Consensus {
+        entry: e_idx,
+        inliers: inl,
+        cam_T_triple,
+        cam_T_object,
+    }) = consensus(table, &m, points_cam, &visible, s)
+    else {
         return Err(EstimateFailure::lacks_data(format!(
             "the {} visible keypoints form no triangle with an altitude of at least {} m",
             visible.len(),
@@ -274,24 +406,14 @@ pub fn estimate(
         .filter(|i| !inl.contains(i))
         .collect();
     if s.least_squares && inl.len() >= 4 {
-        let mut used = inl.clone();
-        let mut pose = cam_T_object;
-        for _ in 0..3 {
-            let mp: Vec<Vector3<f64>> = used.iter().map(|&i| m[i]).collect();
-            let pp: Vec<Vector3<f64>> = used
-                .iter()
-                .map(|&i| points_cam[i].unwrap_or_default())
-                .collect();
-            let Some(fit) = fit_rigid(&mp, &pp) else {
-                break;
-            };
-            pose = fit;
-            let next = inliers(&pose, &m, points_cam, &visible, s.inlier_threshold);
-            if next == used || next.len() < 4 {
-                break;
-            }
-            used = next;
-        }
+        let (pose, used) = refine(
+            &m,
+            points_cam,
+            &visible,
+            inl,
+            cam_T_object,
+            s.inlier_threshold,
+        );
         let residual = rms(&pose, &m, points_cam, &used);
         let outliers: Vec<usize> = visible
             .iter()
