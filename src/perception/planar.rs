@@ -4,12 +4,15 @@
 //!
 //! The seed builds the plane from three neighbour points B, C, D of the target; here every valid
 //! depth pixel within a radius of the target is fitted by least squares with robust refits, so
-//! holes and stray pixels of neighbouring objects do not matter. The in-plane rotation comes
-//! from the visible keypoints, cut onto the plane by their rays and fitted to the model in 2D;
-//! without them it is free (suction does not need it) and the frame's x axis is the camera's x
-//! projected onto the plane.
+//! holes and stray pixels of neighbouring objects do not matter; when a seeded MSAC plane fits
+//! its inliers markedly better, part of the disc is another surface (a height step) and the
+//! MSAC plane is taken. The plane must then be the face the keypoints are on: the depth around
+//! the visible keypoints is compared with it, and a plane that is rough or that they do not lie
+//! on is rejected. The in-plane rotation comes from the visible keypoints, cut onto the plane
+//! by their rays and fitted to the model in 2D; without them it is free (suction does not need
+//! it) and the frame's x axis is the camera's x projected onto the plane.
 
-use super::depth::{fit_plane_robust, DepthView};
+use super::depth::{fit_plane_robust, prefer_msac, DepthView, Plane};
 use super::model::{frame_from_axes, ObjectModel};
 use super::{EstimateFailure, ObjectEstimate};
 use nalgebra::{Vector2, Vector3};
@@ -47,6 +50,13 @@ pub struct PlanarSettings {
     pub min_in_plane_keypoints: u32,
     /// A keypoint farther than this from the fitted model is an outlier (m).
     pub keypoint_inlier_threshold: f64,
+    /// Largest RMS distance of the plane's inlier depth points to it (m, > 0): a rougher fit
+    /// is rejected.
+    pub max_plane_rms: f64,
+    /// At least half of the visible keypoints must have 3 depth points this close to the plane
+    /// within 2 depth pixels (m, > 0), else the plane is on another surface and the estimate
+    /// is rejected.
+    pub max_keypoint_plane_distance: f64,
     pub translation_correction: TranslationCorrection,
 }
 
@@ -58,6 +68,8 @@ impl Default for PlanarSettings {
             inlier_floor: 0.004,
             min_in_plane_keypoints: 2,
             keypoint_inlier_threshold: 0.008,
+            max_plane_rms: 0.004,
+            max_keypoint_plane_distance: 0.006,
             translation_correction: TranslationCorrection::IDENTITY,
         }
     }
@@ -94,6 +106,17 @@ impl PlanarSettings {
                 self.keypoint_inlier_threshold
             ));
         }
+        for (key, v) in [
+            ("max_plane_rms", self.max_plane_rms),
+            (
+                "max_keypoint_plane_distance",
+                self.max_keypoint_plane_distance,
+            ),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                p.push(format!("{what}.{key}: must be positive, got {v}"));
+            }
+        }
         if !self
             .translation_correction
             .0
@@ -127,21 +150,22 @@ fn fit_2d(m: &[Vector2<f64>], q: &[Vector2<f64>]) -> (f64, Vector2<f64>) {
     (theta, t)
 }
 
-/// `target` is the colour pixel of the object centre (bbox centre); `pixels[k]` / `visible[k]`
-/// are keypoint k's colour pixel and whether it is visible.
-pub fn estimate(
-    model: &ObjectModel,
+/// Half size (depth pixels) of the window around a keypoint in which the depth must reach the
+/// fitted plane (5 × 5, the default depth lookup's) ...
+const KEYPOINT_WINDOW_PX: u32 = 2;
+/// ... at this many points: more than one, so that noise alone does not bring a surface a few
+/// millimetres off onto the plane; few, since a convex corner covers a quarter of the window.
+const SUPPORT_POINTS: usize = 3;
+
+/// The plane of the depth points within `neighbourhood_radius_px` of the target, checked
+/// against the depth around the visible keypoints (`pixels`, `visible` as for [`estimate`]).
+fn target_plane(
+    view: &DepthView,
     target: [f64; 2],
     pixels: &[[f64; 2]],
     visible: &[bool],
-    depth: Option<&DepthView>,
     s: &PlanarSettings,
-) -> Result<ObjectEstimate, EstimateFailure> {
-    let Some(view) = depth else {
-        return Err(EstimateFailure::lacks_data(
-            "no depth image for the plane fit".into(),
-        ));
-    };
+) -> Result<Plane, EstimateFailure> {
     let r = s.neighbourhood_radius_px;
     let (ud, vd) = view.depth_pixel(target[0], target[1]);
     let pts: Vec<Vector3<f64>> = view
@@ -166,6 +190,72 @@ pub fn estimate(
             "the depth points near the target are collinear".into(),
         ));
     };
+    let plane = prefer_msac(&pts, plane, s.inlier_floor, 3.0);
+    if plane.count < s.min_plane_points as usize {
+        return Err(EstimateFailure::lacks_data(format!(
+            "{} of the {} depth points within {r} px of the target lie on one plane, the fit needs {}",
+            plane.count,
+            pts.len(),
+            s.min_plane_points
+        )));
+    }
+    if plane.rms > s.max_plane_rms {
+        return Err(EstimateFailure::poor_surface_fit(format!(
+            "the plane of the depth points around the target has an rms of {:.2} mm, more than max_plane_rms = {:.2} mm",
+            plane.rms * 1e3,
+            s.max_plane_rms * 1e3
+        )));
+    }
+    // A plane on another surface (a step in the disc) passes the rms test: the keypoints tell.
+    // A keypoint needs only a few depth points on the plane in its window, since a corner's
+    // reaches past the face's edge, and only half of the keypoints, since a corner's window may
+    // lie wholly past it. `nearest`: the distance within which SUPPORT_POINTS points lie.
+    let mut nearest = Vec::new();
+    for (k, px) in pixels.iter().enumerate() {
+        if !visible.get(k).copied().unwrap_or(false) {
+            continue;
+        }
+        let mut d: Vec<f64> = view
+            .window_points(px[0], px[1], KEYPOINT_WINDOW_PX)
+            .iter()
+            .map(|p| plane.distance(p).abs())
+            .collect();
+        if d.len() >= SUPPORT_POINTS {
+            d.sort_by(f64::total_cmp);
+            nearest.push(d[SUPPORT_POINTS - 1]);
+        }
+    }
+    let on = nearest
+        .iter()
+        .filter(|d| **d <= s.max_keypoint_plane_distance)
+        .count();
+    if 2 * on < nearest.len() {
+        let shown: Vec<String> = nearest.iter().map(|d| format!("{:.1}", d * 1e3)).collect();
+        return Err(EstimateFailure::poor_surface_fit(format!(
+            "the depth around the visible keypoints lies [{}] mm from the plane fitted around the target, fewer than half within max_keypoint_plane_distance = {:.1} mm: the plane is on another surface",
+            shown.join(", "),
+            s.max_keypoint_plane_distance * 1e3
+        )));
+    }
+    Ok(plane)
+}
+
+/// `target` is the colour pixel of the object centre (bbox centre); `pixels[k]` / `visible[k]`
+/// are keypoint k's colour pixel and whether it is visible.
+pub fn estimate(
+    model: &ObjectModel,
+    target: [f64; 2],
+    pixels: &[[f64; 2]],
+    visible: &[bool],
+    depth: Option<&DepthView>,
+    s: &PlanarSettings,
+) -> Result<ObjectEstimate, EstimateFailure> {
+    let Some(view) = depth else {
+        return Err(EstimateFailure::lacks_data(
+            "no depth image for the plane fit".into(),
+        ));
+    };
+    let plane = target_plane(view, target, pixels, visible, s)?;
     // The normal faces the camera (at the origin).
     let n = if plane.normal.dot(&plane.centroid) > 0.0 {
         -plane.normal
