@@ -5,8 +5,13 @@
 //! when its A and B are fitted to the measured pair along their line). The model frame follows
 //! from the same construction on the model's keypoints, and the grasp from the model's offset. The
 //! rotation about the axis is free: the estimate turns A's generatrix towards the camera.
+//!
+//! A neighbour within `max_point_distance` of A puts part of the cloud on another surface and
+//! tilts the PCA plane: when a seeded MSAC plane fits its inliers markedly better, it replaces
+//! the PCA plane (the neighbour's points dropped). A plane that is still rough, or whose normal
+//! turns away from the camera (A is on the generatrix facing it), is rejected.
 
-use super::depth::{fit_plane, DepthView};
+use super::depth::{fit_plane, prefer_msac, DepthView, Plane};
 use super::model::{frame_from_axes, ObjectModel, Symmetry};
 use super::{EstimateFailure, ObjectEstimate};
 use crate::spatial::Pose;
@@ -26,6 +31,16 @@ pub struct AxisymmetricSettings {
     pub min_normal_axis_angle: f64,
     /// Largest relative difference between the measured |AB| and the model's.
     pub max_length_error: f64,
+    /// Points within this distance of the plane around A are never dropped as another
+    /// surface's (m, > 0).
+    pub inlier_floor: f64,
+    /// Largest RMS distance of the kept points to that plane (m, > 0): a rougher fit is
+    /// rejected.
+    pub max_plane_rms: f64,
+    /// Largest angle about the axis between the plane's normal and the direction to the camera
+    /// (rad, in (0, pi/2]): A lies on the generatrix facing the camera. Depth noise alone turns
+    /// the normal of an 18 mm tube by up to ~40° (2 mm of noise and 1 px on the keypoints).
+    pub max_normal_view_angle: f64,
 }
 
 impl Default for AxisymmetricSettings {
@@ -36,6 +51,9 @@ impl Default for AxisymmetricSettings {
             max_point_distance: 0.012,
             min_normal_axis_angle: 0.5,
             max_length_error: 0.25,
+            inlier_floor: 0.003,
+            max_plane_rms: 0.004,
+            max_normal_view_angle: 45f64.to_radians(),
         }
     }
 }
@@ -77,8 +95,91 @@ impl AxisymmetricSettings {
                 self.max_length_error
             ));
         }
+        for (key, v) in [
+            ("inlier_floor", self.inlier_floor),
+            ("max_plane_rms", self.max_plane_rms),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                p.push(format!("{what}.{key}: must be positive, got {v}"));
+            }
+        }
+        let v = self.max_normal_view_angle;
+        if !(v.is_finite() && v > 0.0 && v <= std::f64::consts::FRAC_PI_2) {
+            p.push(format!(
+                "{what}.max_normal_view_angle: must be in (0, pi/2] rad, got {v}"
+            ));
+        }
         p
     }
+}
+
+/// The outward surface normal at A (facing the camera) from the plane of the depth points
+/// around A's pixel `pixel_a`, with that plane and the number of its points dropped as another
+/// surface's. `a` is A's 3D point, `i` the unit axis AB.
+fn normal_at_a(
+    view: &DepthView,
+    a: &Vector3<f64>,
+    i: &Vector3<f64>,
+    pixel_a: [f64; 2],
+    s: &AxisymmetricSettings,
+) -> Result<(Vector3<f64>, Plane, usize), EstimateFailure> {
+    let cloud = view.nearest_points_near(
+        pixel_a[0],
+        pixel_a[1],
+        s.pca_neighbours as usize,
+        s.max_search_radius_px,
+        Some((*a, s.max_point_distance)),
+    );
+    if cloud.len() < s.pca_neighbours as usize {
+        return Err(EstimateFailure::lacks_data(format!(
+            "{} valid depth points within {} px of A, the PCA needs {}",
+            cloud.len(),
+            s.max_search_radius_px,
+            s.pca_neighbours
+        )));
+    }
+    let Some(plane) = fit_plane(&cloud) else {
+        return Err(EstimateFailure::lacks_data(
+            "the depth points around A are collinear".into(),
+        ));
+    };
+    let plane = prefer_msac(&cloud, plane, s.inlier_floor, 3.0);
+    let dropped = cloud.len() - plane.count;
+    if plane.rms > s.max_plane_rms {
+        return Err(EstimateFailure::poor_surface_fit(format!(
+            "the plane of the {} depth points around A has an rms of {:.2} mm ({dropped} more dropped as another surface's), more than max_plane_rms = {:.2} mm",
+            plane.count,
+            plane.rms * 1e3,
+            s.max_plane_rms * 1e3
+        )));
+    }
+    // Face the camera (the camera centre is the origin).
+    let n = if plane.normal.dot(&(-a)) < 0.0 {
+        -plane.normal
+    } else {
+        plane.normal
+    };
+    let along = i.cross(&n).norm();
+    if along < s.min_normal_axis_angle.sin() {
+        return Err(EstimateFailure::inconsistent(format!(
+            "the PCA normal is within {:.1}° of the axis AB",
+            along.asin().to_degrees()
+        )));
+    }
+    // A lies on the generatrix facing the camera, so the normal there, seen along the axis,
+    // points at the camera; a neighbour's flank that fills the cloud turns it away.
+    let across = |v: Vector3<f64>| (v - i * v.dot(i)).try_normalize(1e-9);
+    if let (Some(n_across), Some(view_across)) = (across(n), across(-a)) {
+        let turn = n_across.dot(&view_across).clamp(-1.0, 1.0).acos();
+        if turn > s.max_normal_view_angle {
+            return Err(EstimateFailure::poor_surface_fit(format!(
+                "the normal of the plane around A turns {:.1}° away from the camera about the axis, more than max_normal_view_angle = {:.1}°: the depth points around A lie on another surface",
+                turn.to_degrees(),
+                s.max_normal_view_angle.to_degrees()
+            )));
+        }
+    }
+    Ok((n, plane, dropped))
 }
 
 /// `points_cam[0]`, `points_cam[1]` are A and B; `pixel_a` is A's colour pixel.
@@ -124,39 +225,8 @@ pub fn estimate(
         )));
     }
     let i = ab / len;
-    let cloud = view.nearest_points_near(
-        pixel_a[0],
-        pixel_a[1],
-        s.pca_neighbours as usize,
-        s.max_search_radius_px,
-        Some((a, s.max_point_distance)),
-    );
-    if cloud.len() < s.pca_neighbours as usize {
-        return Err(EstimateFailure::lacks_data(format!(
-            "{} valid depth points within {} px of A, the PCA needs {}",
-            cloud.len(),
-            s.max_search_radius_px,
-            s.pca_neighbours
-        )));
-    }
-    let Some(plane) = fit_plane(&cloud) else {
-        return Err(EstimateFailure::lacks_data(
-            "the depth points around A are collinear".into(),
-        ));
-    };
-    // Face the camera (the camera centre is the origin).
-    let n = if plane.normal.dot(&(-a)) < 0.0 {
-        -plane.normal
-    } else {
-        plane.normal
-    };
+    let (n, plane, dropped) = normal_at_a(view, &a, &i, pixel_a, s)?;
     let cross = i.cross(&n);
-    if cross.norm() < s.min_normal_axis_angle.sin() {
-        return Err(EstimateFailure::inconsistent(format!(
-            "the PCA normal is within {:.1}° of the axis AB",
-            cross.norm().asin().to_degrees()
-        )));
-    }
     let k = cross.normalize();
     let j = k.cross(&i);
     // The model's A and B fitted to the measured pair along their line (a 1D rigid fit): the
@@ -185,9 +255,8 @@ pub fn estimate(
         used_keypoints: vec![0, 1],
         outlier_keypoints: vec![],
         method: format!(
-            "two_keypoints_pca (n = {}, plane rms {:.2e} m)",
-            cloud.len(),
-            plane.rms
+            "two_keypoints_pca (n = {}, {dropped} dropped, plane rms {:.2e} m)",
+            plane.count, plane.rms
         ),
         free_axis_cam: Some(axis_cam),
     })
