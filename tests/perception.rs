@@ -491,9 +491,9 @@ fn few_keypoints_give_a_review_request_on_a_circle_pointing_at_the_centre() {
     let truth = base_T_cam * cap.truth[0].cam_T_object;
     assert!((r.centre_base - truth.translation.vector).norm() < 0.06);
     // The camera points at the centre, on the circle of the configured radius, same height.
-    assert!(pointing_error(&r.first_view().base_T_cam, &r.centre_base) < 1e-9);
+    assert!(pointing_error(&r.first_view().unwrap().base_T_cam, &r.centre_base) < 1e-9);
     let up = cell.up_base();
-    let rel = r.first_view().base_T_cam.translation.vector - r.centre_base;
+    let rel = r.first_view().unwrap().base_T_cam.translation.vector - r.centre_base;
     let horiz = rel - up * rel.dot(&up);
     assert!((horiz.norm() - cell.config.review.radius).abs() < 1e-9);
     let h0 = (base_T_cam.translation.vector - r.centre_base).dot(&up);
@@ -501,9 +501,9 @@ fn few_keypoints_give_a_review_request_on_a_circle_pointing_at_the_centre() {
     // The flange pose puts the camera there.
     if let pickcell::perception::CameraMount::EyeInHand { flange_T_cam } = cell.config.camera.mount
     {
-        let cam = r.first_view().base_T_flange.unwrap() * flange_T_cam;
+        let cam = r.first_view().unwrap().base_T_flange.unwrap() * flange_T_cam;
         assert!(
-            (cam.to_homogeneous() - r.first_view().base_T_cam.to_homogeneous())
+            (cam.to_homogeneous() - r.first_view().unwrap().base_T_cam.to_homogeneous())
                 .abs()
                 .max()
                 < 1e-12

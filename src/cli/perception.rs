@@ -104,6 +104,9 @@ pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
     let review = match &report.review {
         None => Value::Null,
         Some(r) => {
+            let first = r
+                .first_view()
+                .ok_or_else(|| CliError::Output("a re-view request without a view".into()))?;
             let mut v = json!({
                 "object_id": r.object_id,
                 "reason": r.reason,
@@ -112,9 +115,9 @@ pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
                 "centre_base": v3(&r.centre_base),
                 "radius": r.radius,
                 "angular_step": cell.perception.review.angular_step,
-                "angle": r.first_view().angle,
-                "base_T_cam": pose_json(&r.first_view().base_T_cam),
-                "depth": r.first_view().depth,
+                "angle": first.angle,
+                "base_T_cam": pose_json(&first.base_T_cam),
+                "depth": first.depth,
                 "other_views": r.views[1..].iter().map(|w| json!({
                     "angle": w.angle, "base_T_cam": pose_json(&w.base_T_cam), "depth": w.depth,
                 })).collect::<Vec<_>>(),
@@ -123,7 +126,7 @@ pub fn grasps(a: &GraspsArgs) -> Result<Outcome, CliError> {
                     "reason": w.reason, "message": w.reason.to_string(),
                 })).collect::<Vec<_>>(),
             });
-            if let Some(f) = &r.first_view().base_T_flange {
+            if let Some(f) = &first.base_T_flange {
                 let base_T_tcp = f * cell.robot.flange_T_tcp();
                 v["base_T_flange"] = pose_json(f);
                 v["base_T_tcp"] = pose_json(&base_T_tcp);

@@ -119,10 +119,9 @@ pub struct ReviewRequest {
 }
 
 impl ReviewRequest {
-    /// The view asked for first.
-    pub fn first_view(&self) -> &ReviewView {
-        // `views` is never empty by construction (see `estimate_grasps`).
-        &self.views[0]
+    /// The view asked for first (`estimate_grasps` never makes a request without one).
+    pub fn first_view(&self) -> Option<&ReviewView> {
+        self.views.first()
     }
 }
 
