@@ -1,7 +1,8 @@
 //! pickcell: a robot-cell controller for vision-guided bin picking.
 //!
 //! Layers, with dependencies pointing downward: [`spatial`] → [`model`] → [`kinematics`] →
-//! [`ik`] → [`cli`].
+//! [`ik`] → [`cli`]. [`files`] (atomic whole-file writes) and [`json_text`] (the NaN/Infinity
+//! pre-pass of JSON input) sit below them all and use nothing of the crate.
 // Frames are written into names (`base_T_tcp`), as the conventions require.
 #![allow(non_snake_case)]
 
