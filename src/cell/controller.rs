@@ -857,13 +857,10 @@ impl<Io: CellIo> Run<'_, Io> {
                         unexplained_depth_points,
                     };
                     let samples = &plan.result.samples;
-                    let grasp = samples
-                        .phase
-                        .iter()
-                        .rposition(|p| *p == Phase::ApproachToGrasp)
-                        .unwrap_or(0);
-                    let held = held_object(self.cell, c, &plan.path.base_T_grasp)?
-                        .gripped_at(self.cell.world_T_base * samples.reached[grasp]);
+                    let mut held = held_object(self.cell, c, &plan.path.base_T_grasp)?;
+                    if let Some(k) = samples.grasp_sample() {
+                        held = held.gripped_at(self.cell.world_T_base * samples.reached[k]);
+                    }
                     attempt.outcome =
                         match self.execute_pick(&plan.result.samples, &held, &mut attempt) {
                             Ok(o) => o,
@@ -903,12 +900,7 @@ impl<Io: CellIo> Run<'_, Io> {
         self.review_unwind.clear();
         let n = samples.len();
         // The grasp is the last sample of the near segment.
-        let grasp_end = samples
-            .phase
-            .iter()
-            .rposition(|p| *p == Phase::ApproachToGrasp)
-            .map(|k| k + 1)
-            .unwrap_or(n);
+        let grasp_end = samples.grasp_sample().map_or(n, |k| k + 1);
         self.event(EventKind::Approach { samples: grasp_end });
         let e = self.io.execute(samples, 0..grasp_end)?;
         attempt.max_tracking_error = e.max_tracking_error;

@@ -592,11 +592,7 @@ fn check_held_after_grip(
 ) -> Result<(), CellError> {
     use crate::trajectory::Phase;
     let n = traj.len();
-    let Some(grasp) = traj
-        .phase
-        .iter()
-        .rposition(|p| *p == Phase::ApproachToGrasp)
-    else {
+    let Some(grasp) = traj.grasp_sample() else {
         return Ok(());
     };
     let lift_end = (grasp..n)

@@ -322,6 +322,13 @@ impl Trajectory {
         self.t.is_empty()
     }
 
+    /// The grasp: the last sample of the approach to it (`None` for a motion without one).
+    pub fn grasp_sample(&self) -> Option<usize> {
+        self.phase
+            .iter()
+            .rposition(|p| *p == Phase::ApproachToGrasp)
+    }
+
     pub fn q_at(&self, k: usize) -> &[f64] {
         &self.q[k * self.dof..(k + 1) * self.dof]
     }
